@@ -1,6 +1,6 @@
 """Build every rail-cosim FMU and the SSP systems into dist/.
 
-    python build_fmus.py [--contact {kalker,flange,saturated}] [--out dist] [--only NAME ...]
+    python build_fmus.py [--contact {kalker,flange,saturated}] [--variant NAME] [--out dist] [--only NAME ...]
 
 FMUs (fixed names, scripts look for them): CarBody, TrailerBogie, PowerBogie,
 KalkerContact, FlangeContact, SaturatedContact, TrackIrregularity. Systems:
@@ -24,6 +24,8 @@ def parse(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--contact", default="kalker", choices=["kalker", "flange", "saturated"],
                     help="contact FMU used in the SSP systems (default kalker)")
+    ap.add_argument("--variant", default=None,
+                    help="parameter variant bound in the SSPs: default or seed-printed (the seeds' tables as printed)")
     ap.add_argument("--out", default=str(HERE / "dist"), help="output folder (default dist/)")
     ap.add_argument("--only", nargs="*", choices=FMUS, help="build only these FMUs (SSPs need all)")
     return ap.parse_args(argv)
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
             fmu = build_fmu(src, out, bundle=bundle)
             print(f"built {fmu}")
         if not args.only:
-            for ssp in write_systems(out, args.contact):
+            for ssp in write_systems(out, args.contact, args.variant):
                 print(f"wrote {ssp}")
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -52,7 +52,7 @@ def power_bogie_bindings(contact: str, pset=None) -> dict:
 
 def write_system(path: Path, fmu_dir: Path, vehicle: str = "metro", contact: str = "kalker",
                  overrides: dict | None = None, with_track: bool = True, step: float = 1e-3,
-                 stop: float | None = None) -> Path:
+                 stop: float | None = None, variant: str | None = None) -> Path:
     """Write one vehicle system as an SSP.
 
     Parameters
@@ -68,15 +68,18 @@ def write_system(path: Path, fmu_dir: Path, vehicle: str = "metro", contact: str
         (e.g. ``{"bogie1": {"y0_wheelset1": 0.002}}``).
     with_track : bool
         Metro only: without the track the rails are perfect (inputs stay 0).
+    variant : str, optional
+        Parameter variant bound in the SSP (``cosim.params.variants``); default: the built-in set.
     """
+    pset = _params.load(vehicle, variant=variant)
     if vehicle == "metro":
-        topo, bindings = metro_topology(contact), metro_bindings(contact)
+        topo, bindings = metro_topology(contact), metro_bindings(contact, pset)
         if not with_track:
             del topo.components["track"]
             topo.connections = [c for c in topo.connections if c[0] != "track"]
             bindings.pop("track")
     else:
-        topo, bindings = power_bogie_topology(contact), power_bogie_bindings(contact)
+        topo, bindings = power_bogie_topology(contact), power_bogie_bindings(contact, pset)
     for inst, values in (overrides or {}).items():
         bindings.setdefault(inst, {}).update(values)
     comps = [(inst, Path(fmu_dir) / f"{fmu}.fmu") for inst, fmu in topo.components.items()]
@@ -85,8 +88,11 @@ def write_system(path: Path, fmu_dir: Path, vehicle: str = "metro", contact: str
                      {"start_time": 0.0, "stop_time": stop, "step_size": step})
 
 
-def write_systems(out: Path, contact: str = "kalker") -> list[Path]:
-    """Write MetroVehicle.ssp and PowerBogie.ssp into ``out`` (FMUs must be there)."""
+def write_systems(out: Path, contact: str = "kalker", variant: str | None = None) -> list[Path]:
+    """Write MetroVehicle.ssp and PowerBogie.ssp into ``out`` (FMUs must be there).
+
+    ``variant`` names the parameter variant bound in both systems (default: the built-in sets).
+    """
     out = Path(out)
-    return [write_system(out / "MetroVehicle.ssp", out, "metro", contact),
-            write_system(out / "PowerBogie.ssp", out, "power-bogie", contact)]
+    return [write_system(out / "MetroVehicle.ssp", out, "metro", contact, variant=variant),
+            write_system(out / "PowerBogie.ssp", out, "power-bogie", contact, variant=variant)]

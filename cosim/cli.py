@@ -30,8 +30,15 @@ def _dump(obj) -> str:
     return json.dumps(_json_safe(obj), indent=2)
 
 
+def _overrides(args) -> dict:
+    """``--variant``'s values, then ``--set`` on top (what every vehicle command applies)."""
+    return {**_params.variant_values(args.vehicle, getattr(args, "variant", None)),
+            **_params.parse_overrides(args.set)}
+
+
 def _load(args):
-    return _params.load(args.vehicle, path=args.params, overrides=_params.parse_overrides(args.set))
+    return _params.load(args.vehicle, path=args.params, overrides=_params.parse_overrides(args.set),
+                        variant=getattr(args, "variant", None))
 
 
 def _progress(total: int, desc: str):
@@ -93,7 +100,7 @@ def cmd_sweep(args) -> int:
     from cosim.studies.sweeps import sweep
     values = _parse_values(args.values)
     res = _with_bar(len(values), f"sweep {args.param}", sweep, args.vehicle, args.param, values,
-                    _params.parse_overrides(args.set), args.workers, scheduler=args.scheduler)
+                    _overrides(args), args.workers, scheduler=args.scheduler)
     if args.plot:
         from cosim.studies.plots import sweep_plot
         sweep_plot(res, args.plot, f"{args.vehicle}: critical speed vs {args.param}")
@@ -294,7 +301,7 @@ def cmd_stability_map(args) -> int:
     from cosim.studies.sweeps import parse_axis, stability_map
     x, y = parse_axis(args.x, "--x"), parse_axis(args.y, "--y")
     res = _with_bar(x[3] * y[3], "stability map", stability_map, args.vehicle, x, y,
-                    _params.parse_overrides(args.set), log=args.log, workers=args.workers, scheduler=args.scheduler)
+                    _overrides(args), log=args.log, workers=args.workers, scheduler=args.scheduler)
     out = Path(args.out)
     res["png"] = str(plot_map(res, out / "stability_map.png"))
     (out / "stability_map.json").write_text(_dump(res))
@@ -384,6 +391,8 @@ def build_parser() -> argparse.ArgumentParser:
         if sets:
             p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter (repeatable)")
             p.add_argument("--params", metavar="FILE", help="TOML file with every parameter of the vehicle")
+            p.add_argument("--variant", default=None, metavar="NAME",
+                           help="shipped parameter variant: default, or seed-printed (the seed's table as printed)")
 
     p = sub.add_parser("summary", help="stability summary of both vehicles and root-locus plots (main job)")
     p.add_argument("--out", default="out", help="output folder (default: out)")

@@ -14,25 +14,16 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim import params as _params
 from cosim.errors import ConfigurationError
 from cosim.master.ssp import read_ssp
 from cosim.reference import build_model
 from cosim.reference.response import simulate
 from cosim.results import Table
-from cosim.runner import RunOptions, run, vehicle_of
+from cosim.runner import RunOptions, bound_parameters, run, vehicle_of
 
 #: the signals of the accuracy requirement (issue 4)
 KEY = {"metro": ["carbody.y", "carbody.y_ddot", "carbody.psi", "bogie1.y", "wheelset1.y"],
        "power-bogie": ["wheelset1.y", "frame.y", "motor1.y", "wheelset1.psi", "frame.psi"]}
-
-
-def bound_parameters(desc, vehicle: str):
-    """The ParameterSet the SSP's bogie bindings describe."""
-    comp = desc.component("bogie1" if vehicle == "metro" else "bogie")
-    base = _params.load(vehicle)
-    values = {k: v for k, v in comp.parameters.items() if k in base.to_dict()}
-    return base.with_values(values, origin=f"{desc.path} (bindings of {comp.name})")
 
 
 def monolithic(desc, o: RunOptions, h_ref: float | None = None) -> Table:

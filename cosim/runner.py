@@ -131,6 +131,15 @@ def vehicle_of(desc) -> str:
     raise ConfigurationError(f"{desc.path}: not one of our vehicle systems (no 'carbody' or 'bogie' component)")
 
 
+def bound_parameters(desc, vehicle: str):
+    """The ParameterSet the SSP's bogie bindings describe."""
+    from cosim import params as _params
+    comp = desc.component("bogie1" if vehicle == "metro" else "bogie")
+    base = _params.load(vehicle)
+    values = {k: v for k, v in comp.parameters.items() if k in base.to_dict()}
+    return base.with_values(values, origin=f"{desc.path} (bindings of {comp.name})")
+
+
 def parameter_bindings(desc, overrides: dict) -> dict:
     """``{instance: {variable: value}}`` that change when vehicle parameters are overridden.
 
@@ -141,7 +150,7 @@ def parameter_bindings(desc, overrides: dict) -> dict:
     from cosim import params as _params
     from cosim.build_systems import metro_bindings, power_bogie_bindings
     vehicle = vehicle_of(desc)
-    base = _params.load(vehicle)
+    base = bound_parameters(desc, vehicle)   # the SSP's own set (it may be a variant)
     new = base.with_values(overrides, origin="parameters")
     bind = metro_bindings if vehicle == "metro" else power_bogie_bindings
     old_b, new_b = bind("saturated", base), bind("saturated", new)   # 'saturated' has every contact field

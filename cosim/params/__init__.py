@@ -9,6 +9,12 @@ A user file (``load("metro", path="mine.toml")``) must give exactly the keys of 
 built-in set, either as ``K_sy = 5e5`` or as an inline table with ``value`` (and
 optionally ``unit``, which must then match). ``--set NAME=VALUE`` overrides go
 through the same validation.
+
+*Variants* are named, shipped overlays of a built-in set (``variants/<vehicle>/<name>.toml``):
+a few parameters with their value and source, applied before a user file and ``--set``.
+``seed-printed`` restores the seed's table exactly as printed where the default set corrects
+a documented erratum or uses values identified from the seed's own results
+(``load("metro", variant="seed-printed")``, ``--variant seed-printed`` on the command line).
 """
 from __future__ import annotations
 
@@ -25,6 +31,9 @@ _HERE = Path(__file__).resolve().parent
 
 #: vehicle name -> built-in data file
 VEHICLES = {"metro": "metro.toml", "power-bogie": "power_bogie.toml"}
+
+#: the default set's own variant name (no overlay)
+DEFAULT_VARIANT = "default"
 
 #: kind -> (lower, lower inclusive, upper, upper inclusive, text)
 KINDS = {
@@ -209,6 +218,49 @@ def _builtin(vehicle: str) -> tuple[Path, dict]:
     return path, _read_toml(path)
 
 
+def variants(vehicle: str) -> dict[str, str]:
+    """Return ``{variant name: one-line description}`` of a vehicle's shipped variants.
+
+    ``"default"`` (the built-in set itself) is always first.
+    """
+    _builtin(vehicle)   # validates the vehicle name
+    out = {DEFAULT_VARIANT: "the built-in set (seed tables with the documented errata and identified values)"}
+    folder = _HERE / "variants" / vehicle
+    for f in sorted(folder.glob("*.toml")):
+        out[f.stem] = _read_toml(f).get("meta", {}).get("description", "")
+    return out
+
+
+def _variant_table(vehicle: str, name: str) -> tuple[Path | None, dict]:
+    known = variants(vehicle)
+    if name not in known:
+        raise ParameterError("--variant", "variant", name, "one of " + ", ".join(known))
+    if name == DEFAULT_VARIANT:
+        return None, {}
+    path = _HERE / "variants" / vehicle / f"{name}.toml"
+    return path, _read_toml(path).get("parameters", {})
+
+
+def variant_values(vehicle: str, name: str | None) -> dict[str, float]:
+    """``{parameter: value}`` that variant ``name`` changes (empty for the default set)."""
+    if name in (None, DEFAULT_VARIANT):
+        return {}
+    return {k: e["value"] for k, e in _variant_table(vehicle, name)[1].items()}
+
+
+def _apply_variant(vehicle: str, name: str, recs: dict[str, Parameter]) -> dict[str, Parameter]:
+    path, table = _variant_table(vehicle, name)
+    new = dict(recs)
+    for pname, entry in table.items():
+        if pname not in new:
+            raise _unknown(str(path), pname, new)
+        rec = new[pname]
+        new[pname] = replace(rec, value=_check_value(str(path), pname, entry["value"], rec.kind),
+                             source=entry.get("source", f"variant {name}"),
+                             assumed=bool(entry.get("assumed", rec.assumed)))
+    return new
+
+
 def _records_from_builtin(path: Path, data: dict) -> dict[str, Parameter]:
     recs = {}
     for name, entry in data["parameters"].items():
@@ -266,7 +318,8 @@ def _check_consistency(pset: ParameterSet, origin: str) -> None:
             raise ParameterError(origin, lhs, lv, f"{lhs} = {rhs} = {rv:g} ({why})")
 
 
-def load(vehicle: str, path: str | Path | None = None, overrides: Mapping[str, object] | None = None) -> ParameterSet:
+def load(vehicle: str, path: str | Path | None = None, overrides: Mapping[str, object] | None = None,
+         variant: str | None = None) -> ParameterSet:
     """Load, validate and return a vehicle's parameter set.
 
     Parameters
@@ -277,6 +330,9 @@ def load(vehicle: str, path: str | Path | None = None, overrides: Mapping[str, o
         A user TOML file with exactly the built-in keys; replaces the values.
     overrides : mapping, optional
         ``{name: value}`` applied last (e.g. from ``--set``), validated the same way.
+    variant : str, optional
+        A shipped variant (:func:`variants`), applied before ``path`` and ``overrides``;
+        ``None`` or ``"default"`` is the built-in set.
 
     Returns
     -------
@@ -290,6 +346,9 @@ def load(vehicle: str, path: str | Path | None = None, overrides: Mapping[str, o
     bpath, data = _builtin(vehicle)
     recs = _records_from_builtin(bpath, data)
     origin = str(bpath)
+    if variant not in (None, DEFAULT_VARIANT):
+        recs = _apply_variant(vehicle, variant, recs)
+        origin = f"{bpath} (variant {variant})"
     if path is not None:
         recs = _apply_user_file(Path(path), recs)
         origin = str(path)

@@ -230,12 +230,12 @@ def nrmse(cosim: Table, mono: Table, name: str) -> float:
 _CACHE = {}
 
 
-def compare(speed_kmh, h, t_end=10.0, **kw):
+def compare(speed_kmh, h, t_end=10.0, pset=None, **kw):
     """NRMSE per signal of the co-simulation at ``h`` vs the reference (cached)."""
-    p = params.load("metro")
+    p = pset or params.load("metro")
     V = speed_kmh * KMH
     rail = SmoothRail(V, wheelset_positions(p))
-    key = (speed_kmh, t_end)
+    key = (speed_kmh, t_end, p.f33)
     if key not in _CACHE:
         _CACHE[key] = reference_response(p, V, t_end, rail)
     cos = JacobiMetro(p, V, h, rail, **kw).run(t_end)
@@ -449,9 +449,10 @@ def _creep_time_constant(p, V):
 
 @pytest.mark.parametrize("h", [1e-3, 4e-3])
 def test_stiff_contact_stays_bounded_at_15kmh(h):
-    p = params.load("metro")
+    # the stiffest contact the seed offers: f33 as printed (10x the corrected value) is stable at 15 km/h
+    p = params.load("metro", variant="seed-printed")
     assert _creep_time_constant(p, 15 * KMH) < 3e-5          # 0.02 ms, 50-200 times below h
-    err, cos, mono = compare(15, h)
+    err, cos, mono = compare(15, h, pset=p)
     assert np.all(np.isfinite(cos.data))
     for s in SIGNALS:
         assert np.max(np.abs(cos[s])) < 1.02 * np.max(np.abs(mono[s])), s

@@ -98,9 +98,10 @@ def envelope_rate(t, y, t_from=1.0):
 
 @pytest.fixture(scope="module")
 def runs(p, ref):
-    """Co-simulation and reference at 200 and 300 km/h (shared by the response tests)."""
+    """Co-simulation and reference at 300 and 450 km/h, either side of the linear critical speed
+    (426 km/h at Table I's K_my; shared by the response tests)."""
     labels = ["wheelset1.y", "frame.y", "motor1.y"]
-    return {v: (cosimulate(p, ref, v * KMH, labels), reference_response(ref, v * KMH)) for v in (200, 300)}
+    return {v: (cosimulate(p, ref, v * KMH, labels), reference_response(ref, v * KMH)) for v in (300, 450)}
 
 
 # ---- (a) independent implementation: same eigenvalues as the monolithic model -------------
@@ -130,7 +131,7 @@ def test_eigenvalues_equal_reference_for_other_parameters(p, change):
 
 # ---- (b) Jacobi co-simulation against the exact monolithic response ------------------------
 def test_cosimulation_matches_reference_response(runs):
-    (t, co), ref_table = runs[200]
+    (t, co), ref_table = runs[300]
     for label in ("wheelset1.y", "frame.y", "motor1.y"):
         r = ref_table[label]
         nrmse = np.sqrt(np.mean((co[label] - r) ** 2)) / (r.max() - r.min())
@@ -140,12 +141,15 @@ def test_cosimulation_matches_reference_response(runs):
 
 
 # ---- (c) growth rate of the co-simulated response = least damped eigenvalue ----------------
-@pytest.mark.parametrize("v_kmh", [200, 300])
-def test_envelope_rate_matches_least_damped_eigenvalue(runs, ref, v_kmh):
+@pytest.mark.parametrize("v_kmh", [300, 450])
+def test_envelope_rate_matches_least_damped_eigenvalue(p, runs, ref, v_kmh):
+    from cosim.reference import build_model
+    from cosim.reference.stability import critical_speed
     (t, co), _ = runs[v_kmh]
     sigma = np.linalg.eigvals(ref.state_space(v_kmh * KMH)[0]).real.max()
     rate = envelope_rate(t, co["wheelset1.y"])
-    assert np.sign(rate) == np.sign(sigma) == (1 if v_kmh > 255 else -1)
+    v_crit = critical_speed(build_model(p), 50, 1000).speed_kmh    # the eigenvalue search
+    assert np.sign(rate) == np.sign(sigma) == (1 if v_kmh > v_crit else -1)
     assert abs(rate - sigma) < 0.1 * abs(sigma)
 
 
@@ -247,7 +251,7 @@ def test_secondary_interface_linearisation(p, ref):
     assert np.allclose(si(x10)[[0, 4]], F_car, rtol=1e-12, atol=1e-9)
     # Fdot: the rate of F due to the bogie states; with the car body extrapolated, the total
     # rate over a short step is J . car rate + Fdot
-    dt = 1e-7
+    dt = 1e-9   # one-sided difference: its error is O(dt), 3e-5 of the yaw row here
     bogie.step(H, dt, si.lin[[0, 4]], car_qdot, contacts)
     after = bogie.secondary_interface()
     rate = (after.F0 - si.F0) / dt

@@ -14,15 +14,56 @@ def test_builtin_sets_are_complete(vehicle):
         assert rec.unit and rec.source and rec.description
         assert rec.kind in params.KINDS
         if rec.assumed:
-            assert "assumed" in rec.source.lower() or "taken as" in rec.source.lower()
+            assert any(w in rec.source.lower() for w in ("assumed", "taken as", "erratum", "identified"))
 
 
 def test_seed_values_and_symbols():
     m = params.load("metro")
-    assert m.K_sy == 5.0e5 and m["lambda"] == 0.05 and m.f33 == 10.23e7 and m.r0 == 0.42
+    assert m.K_sy == 5.0e5 and m["lambda"] == 0.05 and m.f33 == 1.023e7 and m.r0 == 0.42
     pb = params.load("power-bogie")
-    assert pb.K_my == 1.0e5 and pb.I_g == 23.7 and pb.C_s == 25300
+    assert pb.K_my == 1.0e5 and pb.I_g == 23.7 and pb.C_s == 2.53e5
     assert math.isinf(pb.R_w2)
+
+
+def test_seed_printed_variants_restore_the_printed_tables():
+    """The corrected / identified values differ from the seeds; the printed ones stay reachable."""
+    m = params.load("metro", variant="seed-printed")
+    assert m.f33 == 10.23e7 and "as printed" in m.meta("f33").source
+    pb = params.load("power-bogie", variant="seed-printed")
+    assert (pb.C_s, pb.K_ds, pb["lambda"]) == (25300, 1.0e7, 0.15)
+    # a variant changes only what it names
+    d, v = params.load("metro").to_dict(), m.to_dict()
+    assert {k for k in d if d[k] != v[k]} == {"f33"}
+    assert params.variant_values("metro", "seed-printed") == {"f33": 10.23e7}
+    assert params.variant_values("metro", None) == {} == params.variant_values("metro", "default")
+    # --set still goes on top of a variant
+    assert params.load("metro", variant="seed-printed", overrides={"f33": 2e7}).f33 == 2e7
+
+
+def test_unknown_variant_is_refused_with_the_choices():
+    with pytest.raises(ParameterError) as exc:
+        params.load("metro", variant="printed")
+    assert "printed" in str(exc.value) and "seed-printed" in str(exc.value) and "default" in str(exc.value)
+
+
+def test_metro_f33_erratum_from_hertz_kalker():
+    """Seed 001 Table 4's f33 = 10.23e7 N is a misprint for 10.23e6 N.
+
+    Evidence computed by our own Hertz/Kalker code at the metro's wheel load (not typed in):
+    Kalker's longitudinal / lateral ratio for this near-circular contact is about 1.1, the
+    printed f33 / f11 is 10.85; the printed f11 and the corrected f33 both sit within 15 % of
+    the computed coefficients, the printed f33 is ten times off.
+    """
+    from cosim.physics.hertz_kalker import creep_coefficients
+    m = params.load("metro")
+    wheel_load = (m.m_c / 4 + m.m_b / 2 + m.m_w) * m.g / 2          # N, per wheel
+    c = creep_coefficients(wheel_load, 2.06e11, 0.25, m.r0, math.inf, math.inf, 0.30)
+    assert 1.0 < c.lon / c.lat < 1.25
+    printed = params.load("metro", variant="seed-printed")
+    assert printed.f33 / printed.f11 > 5 * c.lon / c.lat
+    assert m.f11 == pytest.approx(c.lat, rel=0.15)
+    assert m.f33 == pytest.approx(c.lon, rel=0.15)
+    assert printed.f33 / c.lon > 8
 
 
 def _write(tmp_path, text):

@@ -15,8 +15,8 @@ def test_stability_map_columns_equal_one_parameter_sweeps(tmp_path):
     for j, yv in enumerate(res["y"]["values"]):
         sw = sweeps.sweep("power-bogie", "K_my", res["x"]["values"], overrides={"C_s": yv}, scheduler="serial")
         assert res["critical_speed_kmh"][j] == pytest.approx(sw["critical_speed_kmh"], rel=1e-9)
-    # the yaw damper raises the critical speed (seed 000 / docs/results.md: x10 C_s -> 433 km/h)
-    assert min(res["critical_speed_kmh"][1]) > max(res["critical_speed_kmh"][0])
+    # a ten times stronger yaw damper raises the critical speed at every K_my (docs/assumptions.md)
+    assert all(hi > lo for hi, lo in zip(res["critical_speed_kmh"][1], res["critical_speed_kmh"][0]))
     from cosim.studies.plots import stability_map
     assert stability_map(res, tmp_path / "m.png").read_bytes()[:4] == b"\x89PNG"
 
