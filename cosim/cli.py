@@ -112,6 +112,22 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_quickstart(args) -> int:
+    from cosim.quickstart import N_STAGES, NEXT, QuickstartOptions, headline, run_quickstart
+    o = QuickstartOptions(out=Path(args.out), dist=Path(args.dist), stop=args.stop, step=args.step)
+    res = _with_bar(N_STAGES, "quickstart", run_quickstart, o)
+    if args.json:
+        print(_dump(res))
+        return 0
+    print("rail-cosim quickstart: FMUs built, both vehicles co-simulated and compared with the monolithic model")
+    for line in headline(res):
+        print(f"  {line}")
+    print("next:")
+    for what, cmd in NEXT:
+        print(f"  {what}: {cmd}")
+    return 0
+
+
 def cmd_summary(args) -> int:
     from cosim.studies.plots import root_locus
     from cosim.studies.report import stability_report, root_locus_rows
@@ -394,7 +410,17 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--variant", default=None, metavar="NAME",
                            help="shipped parameter variant: default, or seed-printed (the seed's table as printed)")
 
-    p = sub.add_parser("summary", help="stability summary of both vehicles and root-locus plots (main job)")
+    p = sub.add_parser("quickstart", help="the main job: build the FMUs, co-simulate and compare both vehicles, "
+                                          "critical speeds, a report in out/")
+    p.add_argument("--out", default="out", help="output folder of report.html/.md, PNGs, JSON (default: out)")
+    p.add_argument("--dist", default="dist", help="folder of the FMUs and SSPs, built there when missing or stale "
+                                                  "(default: dist)")
+    p.add_argument("--stop", type=float, default=3.0, help="simulated time of each co-simulation, s (default 3)")
+    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_quickstart)
+
+    p = sub.add_parser("summary", help="stability summary of both vehicles and root-locus plots")
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_summary)
