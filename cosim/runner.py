@@ -149,8 +149,27 @@ def parameter_bindings(desc, overrides: dict) -> dict:
             for inst, vals in new_b.items()}
 
 
+def is_vehicle(desc) -> bool:
+    """True for one of our vehicle systems (else the SSP is run as a generic FMI system)."""
+    try:
+        vehicle_of(desc)
+    except ConfigurationError:
+        return False
+    return True
+
+
+def _all_outputs(system) -> dict:
+    """``{instance: [every output variable]}``: what a generic system records."""
+    return {inst: [n for n, v in slave.variables.items() if v.causality == "output"]
+            for inst, slave in system.slaves.items()}
+
+
 def build_system(o: RunOptions):
-    """The checked system with speed, track and contact options applied (not instantiated)."""
+    """The checked system with speed, track and contact options applied (not instantiated).
+
+    One of our vehicles records its connected outputs and :data:`EXTRA_RECORD`; any other
+    SSP records every output of every component.
+    """
     validate(o)
     contact = _contact_fmu(o)
     from cosim.master.ssp import read_ssp
@@ -159,6 +178,9 @@ def build_system(o: RunOptions):
     record = {k: v for k, v in EXTRA_RECORD.items() if any(c.name == k for c in desc.components)}
     changed = parameter_bindings(desc, o.parameters) if o.parameters else {}
     system = load_system(desc, replace=replace, record=record)
+    system.vehicle = is_vehicle(desc)
+    if not system.vehicle:
+        system.record = _all_outputs(system)
     V = o.speed_kmh / 3.6
     dropped = system.dropped_bindings
     for inst, values in changed.items():
@@ -187,7 +209,7 @@ def run(o: RunOptions, progress=None):
     ex = Execution(system, algo, step=o.step, output_interval=output_interval(o))
     partial = out / "results_partial.csv" if out else None
     res = ex.run(o.stop, partial_csv=partial, progress=progress)
-    table = canonical_table(res.table)
+    table = canonical_table(res.table) if system.vehicle else res.table
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)
     summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "stop_s": o.stop, "step_s": o.step,
                "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "steps": res.steps,
@@ -197,7 +219,32 @@ def run(o: RunOptions, progress=None):
         out.mkdir(parents=True, exist_ok=True)
         table.to_csv(out / "results.csv")
         res.table.to_csv(out / "results_raw.csv")
+        if res.strings:
+            _strings_csv(table["time"], res.strings, out / "results_strings.csv")
+        summary["plot"] = _plot(table, out, o, system.vehicle)
         (out / "summary.json").write_text(json.dumps(summary, indent=2))
-        from cosim.studies.plots import time_histories
-        summary["plot"] = str(time_histories(table, out / "key_signals.png", f"{Path(o.ssp).stem} at {o.speed_kmh:g} km/h"))
     return table, summary
+
+
+def _strings_csv(time, strings: dict, path: Path) -> None:
+    """String outputs, one row per output point (``results.csv`` holds numbers only)."""
+    import csv
+    with open(path, "w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["time", *strings])
+        w.writerows(zip(time.tolist(), *strings.values()))
+
+
+#: a generic system's plot shows at most this many outputs (one panel each)
+MAX_PLOTTED = 12
+
+
+def _plot(table: Table, out: Path, o: RunOptions, vehicle: bool) -> str | None:
+    """``key_signals.png`` for our vehicles, ``outputs.png`` (first outputs) otherwise."""
+    from cosim.studies.plots import time_histories
+    if vehicle:
+        return str(time_histories(table, out / "key_signals.png", f"{Path(o.ssp).stem} at {o.speed_kmh:g} km/h"))
+    names = table.columns[1:1 + MAX_PLOTTED]
+    if not names or not len(table):
+        return None
+    return str(time_histories(table, out / "outputs.png", Path(o.ssp).stem, signals=[(n, n) for n in names]))

@@ -34,6 +34,10 @@ class ModelDescriptionError(CosimError):
 
 def _format_start(port: Port) -> str:
     # repr gives the shortest string that reads back to the same double.
+    if port.type == "Boolean":
+        return "true" if port.start else "false"
+    if port.type == "String":
+        return str(port.start)
     return repr(float(port.start)) if port.is_real else str(int(port.start))
 
 

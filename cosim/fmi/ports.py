@@ -14,7 +14,7 @@ from . import units as _units
 
 CAUSALITIES = ("input", "output", "parameter", "calculatedParameter", "local")
 VARIABILITIES = ("constant", "fixed", "tunable", "discrete", "continuous")
-TYPES = ("Real", "Integer")
+TYPES = ("Real", "Integer", "Boolean", "String")
 INITIALS = ("exact", "approx", "calculated")
 
 # FMI 2.0 table of legal (causality, variability, initial); inputs carry no initial.
@@ -38,6 +38,11 @@ LEGAL = {
 }
 
 
+#: start value of an input without one, and the cast of a start value, per type
+_ZERO = {"Real": 0.0, "Integer": 0, "Boolean": False, "String": ""}
+_CAST = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
+
+
 class PortError(CosimError, ValueError):
     """A port declaration is inconsistent."""
 
@@ -54,16 +59,17 @@ class Port:
         ``input``, ``output``, ``parameter``, ``calculatedParameter`` or ``local``.
     unit : str
         SI unit string (``"N/m"``, ``"N s/m"``, ``"rad/s"``, ``"kg m2"``, ``"1"``), see
-        :mod:`cosim.fmi.units`. Integers are dimensionless and ignore it.
+        :mod:`cosim.fmi.units`. Integers, Booleans and Strings carry no unit and ignore it.
     description : str
         One line saying what the value is (frame, sign, body it acts on).
-    start : float or int, optional
+    start : float, int, bool or str, optional
         Start value. Required for parameters; inputs default to 0 (equilibrium); outputs and
         locals with a start become ``initial="exact"``.
     variability : str, optional
-        Default: ``fixed`` for parameters, ``discrete`` for Integers, ``continuous`` otherwise.
+        Default: ``fixed`` for parameters, ``discrete`` for Integer, Boolean and String,
+        ``continuous`` for Real.
     type : str
-        ``Real`` or ``Integer``.
+        ``Real``, ``Integer``, ``Boolean`` or ``String``.
     initial : str, optional
         Default: none for inputs, ``exact`` for parameters, ``calculated`` for outputs and
         locals without a start, ``exact`` with one.
@@ -77,7 +83,7 @@ class Port:
     causality: str
     unit: str = "1"
     description: str = ""
-    start: float | int | None = None
+    start: float | int | bool | str | None = None
     variability: str | None = None
     type: str = "Real"
     initial: str | None = None
@@ -96,13 +102,13 @@ class Port:
         if (self.causality, self.variability, self.initial) not in LEGAL:
             raise PortError(f"port '{self.name}': causality={self.causality}, variability="
                             f"{self.variability}, initial={self.initial} is not allowed by FMI 2.0")
-        if self.type == "Integer" and self.variability == "continuous":
-            raise PortError(f"port '{self.name}': an Integer cannot be continuous")
+        if self.type != "Real" and self.variability == "continuous":
+            raise PortError(f"port '{self.name}': a{'n' if self.type == 'Integer' else ''} {self.type} cannot be continuous")
 
     def _default_variability(self) -> str:
         if self.causality in ("parameter", "calculatedParameter"):
             return "fixed"
-        return "discrete" if self.type == "Integer" else "continuous"
+        return "continuous" if self.type == "Real" else "discrete"
 
     def _default_initial(self) -> str | None:
         if self.causality == "input":
@@ -115,14 +121,14 @@ class Port:
         if not self.name or self.name != self.name.strip():
             raise PortError(f"port name {self.name!r} is empty or has surrounding blanks")
         if self.causality == "input" and self.start is None:
-            _set(self, "start", 0 if self.type == "Integer" else 0.0)
+            _set(self, "start", _ZERO[self.type])
         if self.initial in ("exact", "approx") and self.start is None:
             raise PortError(f"port '{self.name}': initial={self.initial} needs a start value")
         if self.initial == "calculated" and self.start is not None:
             raise PortError(f"port '{self.name}': initial=calculated must not have a start value")
         if self.start is not None:
-            _set(self, "start", int(self.start) if self.type == "Integer" else float(self.start))
-        if self.type == "Integer":
+            _set(self, "start", _CAST[self.type](self.start))
+        if self.type != "Real":
             _set(self, "unit", "1")
         try:
             _units.base_exponents(self.unit)

@@ -35,7 +35,7 @@ from typing import Any, ClassVar, Iterable, Sequence
 import numpy as np
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Causality, Fmi2Initial, Fmi2Status, Fmi2Variability
-from pythonfmu.variables import Integer, Real
+from pythonfmu.variables import Boolean, Integer, Real, String
 
 from ..errors import CosimError, ParameterError
 from .ports import Port, PortError, check_ports
@@ -152,19 +152,22 @@ class ArraySlave(Fmi2Slave):
         """Positions of the Real ports whose names start with ``prefix``, in port order."""
         return self.indices(p.name for p in self.ports if p.is_real and p.name.startswith(prefix))
 
-    def get(self, name: str) -> float | int:
-        """Current array value of one port (Real or Integer), e.g. a parameter in ``setup``.
+    def get(self, name: str) -> float | int | bool | str:
+        """Current value of one port (any type), e.g. a parameter in ``setup``.
 
         Unlike ``get_real`` it does not refresh feedthrough outputs first.
         """
-        if self._fmi_kind[name] == "Real":
-            return float(self.values[self.index[name]])
-        return int(self.ints[self.index[name]])
+        kind = self._fmi_kind[name]
+        return _CAST[kind](self._fmi_store(kind)[self.index[name]])
 
-    def set(self, name: str, value: float | int) -> None:
+    def set(self, name: str, value: float | int | bool | str) -> None:
         """Write one port from inside the model (no FMI causality check)."""
-        array = self.values if self._fmi_kind[name] == "Real" else self.ints
-        array[self.index[name]] = value
+        kind = self._fmi_kind[name]
+        self._fmi_store(kind)[self.index[name]] = _CAST[kind](value)
+
+    def _fmi_store(self, kind: str):
+        """The array (Real, Integer, Boolean) or list (String) holding ports of ``kind``."""
+        return {"Real": self.values, "Integer": self.ints, "Boolean": self.bools, "String": self.strings}[kind]
 
     # ------------------------------------------------------------------ layout
     def _fmi_layout(self) -> None:
@@ -175,13 +178,20 @@ class ArraySlave(Fmi2Slave):
         real_pos = np.full(n, -1, dtype=np.intp)
         int_pos = np.full(n, -1, dtype=np.intp)
         reals, ints = [], []
+        other = {"Boolean": [], "String": []}   # served by pythonfmu's own accessors
         for vr, p in enumerate(self.ports):
             self._fmi_kind[p.name] = p.type
+            if p.type in other:
+                self.index[p.name] = len(other[p.type])
+                other[p.type].append(p)
+                continue
             target, pos_map = (reals, real_pos) if p.is_real else (ints, int_pos)
             self.index[p.name] = pos_map[vr] = len(target)
             target.append(p)
         self.values = np.array([_start(p) for p in reals], dtype=float)
         self.ints = np.array([_start(p) for p in ints], dtype=np.int64)
+        self.bools = np.array([bool(p.start) for p in other["Boolean"]], dtype=bool)
+        self.strings = [p.start if p.start is not None else "" for p in other["String"]]
         self._fmi_real_pos, self._fmi_int_pos = real_pos, int_pos
         self._fmi_real_ports, self._fmi_int_ports = reals, ints
         self._fmi_retune = False
@@ -191,8 +201,9 @@ class ArraySlave(Fmi2Slave):
         """Register one pythonfmu variable per port so that its modelDescription lists them."""
         for p in self.ports:
             pos = self.index[p.name]
-            array = self.values if p.is_real else self.ints
-            cls, cast = (Real, float) if p.is_real else (Integer, int)
+            array = self._fmi_store(p.type)
+            cls, cast = {"Real": (Real, float), "Integer": (Integer, int), "Boolean": (Boolean, bool),
+                         "String": (String, str)}[p.type]
             var = cls(p.name,
                       causality=Fmi2Causality[p.causality],
                       variability=Fmi2Variability[p.variability],
@@ -251,6 +262,26 @@ class ArraySlave(Fmi2Slave):
         self._fmi_dirty = True
         if touches_parameter and self.initialized:
             self._fmi_retune = True
+
+    # Booleans and Strings are few: pythonfmu's accessors serve them; only the feedthrough
+    # refresh is added, as for Reals and Integers.
+    def get_boolean(self, vrs: list[int]) -> list[bool]:
+        if self._fmi_dirty and self.initialized:
+            self._fmi_refresh()
+        return super().get_boolean(vrs)
+
+    def set_boolean(self, vrs: list[int], values: list[bool]) -> None:
+        super().set_boolean(vrs, [bool(v) for v in values])
+        self._fmi_dirty = True
+
+    def get_string(self, vrs: list[int]) -> list[str]:
+        if self._fmi_dirty and self.initialized:
+            self._fmi_refresh()
+        return super().get_string(vrs)
+
+    def set_string(self, vrs: list[int], values: list[str]) -> None:
+        super().set_string(vrs, values)
+        self._fmi_dirty = True
 
     def _fmi_reset_access_caches(self) -> None:
         self._fmi_get_real_cache, self._fmi_set_real_cache = {}, {}
@@ -363,6 +394,8 @@ class ArraySlave(Fmi2Slave):
         return {
             "values": self.values.copy(),
             "ints": self.ints.copy(),
+            "bools": self.bools.copy(),
+            "strings": list(self.strings),
             "time": self.time,
             "initialized": self.initialized,
             "dirty": self._fmi_dirty,
@@ -374,6 +407,8 @@ class ArraySlave(Fmi2Slave):
         """Restore a snapshot; arrays are copied in place so views held by the model stay valid."""
         np.copyto(self.values, state["values"])
         np.copyto(self.ints, state["ints"])
+        np.copyto(self.bools, state["bools"])
+        self.strings[:] = state["strings"]
         self.time = state["time"]
         self.initialized = state["initialized"]
         self._fmi_dirty = state["dirty"]
@@ -397,6 +432,9 @@ class ArraySlave(Fmi2Slave):
     @staticmethod
     def _fmu_state_from_bytes(state: bytes) -> dict[str, Any]:
         return pickle.loads(state)
+
+
+_CAST = {"Real": float, "Integer": int, "Boolean": bool, "String": str}
 
 
 def _remember(cache: dict, key: tuple, entry):

@@ -123,3 +123,27 @@ def ratio(numerator: str, denominator: str) -> str:
     for sym, exp in factors(numerator) + [(s, -e) for s, e in factors(denominator)]:
         merged[sym] = merged.get(sym, 0) + exp
     return _format([(s, e) for s, e in merged.items() if e])
+
+
+def exponent_vector(exponents: dict[str, int]) -> tuple[int, ...]:
+    """Exponents as a tuple in :data:`BASE_UNITS` order (zeros included), for comparisons.
+
+    Parameters
+    ----------
+    exponents : dict
+        Base unit -> exponent, e.g. from :func:`base_exponents` or an FMI ``BaseUnit``.
+
+    Returns
+    -------
+    tuple of int
+    """
+    return tuple(int(exponents.get(b, 0)) for b in BASE_UNITS)
+
+
+def same_dimension(a: str, b: str) -> bool:
+    """True if the unit strings ``a`` and ``b`` have the same base-unit exponents.
+
+    ``same_dimension("N", "kg m/s2")`` is True, ``same_dimension("N", "N m")`` False; either
+    string must parse (:class:`UnitError` otherwise).
+    """
+    return exponent_vector(base_exponents(a)) == exponent_vector(base_exponents(b))

@@ -6,6 +6,7 @@ algorithm from :mod:`cosim.master.algorithms`.
 """
 from __future__ import annotations
 
+from cosim.errors import ConfigurationError
 from cosim.master.algorithms import ALGORITHMS, GaussSeidel, Jacobi, StepDoubling, make_algorithm
 from cosim.master.execution import Execution, Observer, RunResult
 from cosim.master.slave import FMUSlave
@@ -28,6 +29,11 @@ def load_system(path, parameters=None, replace=None, record=None) -> CoSystem:
         ``{instance: [output names]}`` to record besides the connected outputs.
     """
     desc = path if isinstance(path, SystemDescription) else read_ssp(path)
+    names = [c.name for c in desc.components]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        raise ConfigurationError(f"{desc.path}: component name(s) {', '.join(repr(n) for n in twice)} used more "
+                                 "than once; every component needs its own name")
     replace = replace or {}
     slaves = {c.name: FMUSlave(c.name, replace.get(c.name, c.source)) for c in desc.components}
     params = {c.name: dict(c.parameters) for c in desc.components}

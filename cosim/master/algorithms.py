@@ -7,8 +7,8 @@ step it may choose; the execution owns the clock. ``step(system, t, h) -> h_take
   point (what libcosim's fixed-step algorithm and FMPy's SSP runner do).
 - :class:`GaussSeidel`: slaves step one after the other in the order of the declared
   direct-feedthrough dependencies, each seeing the outputs its predecessors just produced.
-- :class:`StepDoubling`: error control with rollback through FMU state: one step of ``h``
-  against two of ``h/2`` of the base algorithm; rejected steps are rolled back.
+- :class:`StepDoubling`: error control with rollback through FMU state: one step of ``H``
+  against two of ``H/2`` of the base algorithm; rejected steps are rolled back.
 """
 from __future__ import annotations
 
@@ -65,32 +65,64 @@ class GaussSeidel(Algorithm):
 class StepDoubling(Algorithm):
     """Error-controlled macro steps with rollback (Richardson step doubling).
 
+    A trial step of ``H`` is compared with two steps of ``H/2`` of the base algorithm, both
+    from the same saved FMU states and exchanged values; the two-half-step result is kept
+    when the error is within tolerance, otherwise everything is rolled back to the saved
+    point. A step-period oscillation of the coupling (outputs that flip every macro step)
+    makes the two results disagree by about its amplitude, so it is rejected like any
+    other error.
+
+    Steps are whole numbers of ticks ``u = h / 2**refine`` (``h``: the execution's step),
+    from one tick to ``h_max_factor * h``; every call returns a whole number of ``h`` and
+    never passes the ``limit`` (the next output point). The controller (see
+    ``docs/master.md``):
+
+    - the next step is ``H * clamp(safety * err**(-1/(order+1)), shrink_min, grow_max)``,
+      rounded down to ticks; it does not grow right after a rejection;
+    - at most two rejections at one point: after the second, one tick is taken;
+    - one tick cannot be checked by halving: it is taken unchecked and counted in
+      ``min_steps``.
+
     Parameters
     ----------
     base : Algorithm
-        The fixed-step algorithm used for the trial steps.
+        The fixed-step algorithm used for the trial steps (default Jacobi).
     rtol, atol : float
-        Tolerances on every connected output: a step is accepted when
-        ``max |y_2 - y_1| / (atol + rtol |y_2|) / (2^p - 1) <= 1``.
+        Tolerances on every connected Real output: a step is accepted when
+        ``err = max |y_2 - y_1| / (atol + rtol max(|y_0|, |y_2|, m)) / (2^p - 1) <= 1`` (y_0 at
+        the start of the step, y_1 after one step, y_2 after two half steps, m the largest
+        |y| of the output so far).
     order : int
         Assumed order p of the base scheme (1 for Jacobi / Gauss-Seidel coupling).
     h_max_factor : int
         Largest step, in units of the execution's ``h``.
+    refine : int
+        Smallest step is ``h / 2**refine``.
+    grow_max, shrink_min, safety : float
+        Bounds of the step-size factor and the safety factor of the estimate.
     """
 
     name = "adaptive"
     adaptive = True
 
     def __init__(self, base: Algorithm | None = None, rtol: float = 1e-3, atol: float = 1e-6,
-                 order: int = 1, h_max_factor: int = 16):
-        if not (rtol > 0 and atol > 0 and order >= 1 and h_max_factor >= 1):
-            raise ConfigurationError(f"adaptive step: rtol={rtol}, atol={atol}, order={order}, "
-                                     f"h_max_factor={h_max_factor}; allowed: rtol > 0, atol > 0, order >= 1, h_max_factor >= 1")
+                 order: int = 1, h_max_factor: int = 16, refine: int = 4, grow_max: float = 2.0,
+                 shrink_min: float = 0.2, safety: float = 0.9):
+        if not (rtol > 0 and atol > 0 and order >= 1 and h_max_factor >= 1 and refine in range(0, 11)
+                and grow_max >= 1 and 0 < shrink_min < 1 and 0 < safety <= 1):
+            raise ConfigurationError(
+                f"adaptive step: rtol={rtol}, atol={atol}, order={order}, h_max_factor={h_max_factor}, "
+                f"refine={refine}, grow_max={grow_max}, shrink_min={shrink_min}, safety={safety}; allowed: "
+                "rtol > 0, atol > 0, order >= 1, h_max_factor >= 1, 0 <= refine <= 10, grow_max >= 1, "
+                "0 < shrink_min < 1, 0 < safety <= 1")
         self.base = base or Jacobi()
         self.rtol, self.atol, self.order, self.h_max_factor = rtol, atol, order, h_max_factor
-        self.factor = 1
-        self.rejected = 0
-        self.accepted = 0
+        self.refine, self.grow_max, self.shrink_min, self.safety = refine, grow_max, shrink_min, safety
+        self.unit = 2 ** refine
+        self.k = self.unit           # next trial step, in ticks (starts at h)
+        self.accepted = self.rejected = self.min_steps = 0
+        self.smallest = self.largest = None   # ticks
+        self._peak = None                     # largest |y| so far, per Real output
 
     def setup(self, system):
         for inst in system.names:
@@ -99,46 +131,99 @@ class StepDoubling(Algorithm):
                                          f"component '{inst}' does not support them (canGetAndSetFMUstate)")
         self.base.setup(system)
 
+    def stats(self) -> dict:
+        """Counts for the run's summary: checked steps accepted, rejected, unchecked ticks."""
+        tick = self._tick if hasattr(self, "_tick") else None
+        return {"accepted": self.accepted, "rejected": self.rejected, "min_steps": self.min_steps,
+                "smallest_step_s": None if self.smallest is None or tick is None else self.smallest * tick,
+                "largest_step_s": None if self.largest is None or tick is None else self.largest * tick}
+
     def _save(self, system):
-        return {i: system.slaves[i].get_state() for i in system.names}, system.Y.copy()
+        return {i: system.slaves[i].get_state() for i in system.names}, system.snapshot()
 
     def _restore(self, system, saved, t):
-        states, Y = saved
+        states, values = saved
         for i in system.names:
             system.slaves[i].set_state(states[i], t)
-        system.Y[:] = Y
+        system.restore(values)
 
     def _free(self, system, saved):
         for i, s in saved[0].items():
             system.slaves[i].free_state(s)
 
+    def error(self, system, y0: np.ndarray, y1: np.ndarray) -> float:
+        """Normalised difference of the Real outputs of the two trial results (1 = tolerance).
+
+        Each output is scaled by ``atol + rtol * max(|y(t)|, |y(t + H)|, m)`` with ``m`` the
+        largest magnitude the output has had so far in the run: the error of a coupled
+        output with direct feedthrough is first order in ``H``, and relative to ``|y|``
+        alone it would not shrink with the step where the output crosses zero.
+        """
+        mask = getattr(system, "real_mask", None)
+        y2 = system.Y
+        if mask is not None:
+            y0, y1, y2 = y0[mask], y1[mask], y2[mask]
+        if not y2.size:
+            return 0.0
+        if self._peak is None or self._peak.shape != y2.shape:
+            self._peak = np.abs(y0)
+        scale = self.atol + self.rtol * np.maximum(np.maximum(np.abs(y0), np.abs(y2)), self._peak)
+        return float(np.max(np.abs(y2 - y1) / scale)) / (2 ** self.order - 1)
+
+    def _factor(self, err: float) -> float:
+        return self.grow_max if err == 0 else self.safety * err ** (-1.0 / (self.order + 1))
+
+    def _trial(self, system, t: float, k: int, u: float) -> float:
+        """One step of ``k`` ticks checked against two halves; keeps the halves if accepted."""
+        saved = self._save(system)
+        try:
+            self.base.step(system, t, k * u)
+            y1 = system.Y.copy()
+            self._restore(system, saved, t)
+            half = k // 2
+            self.base.step(system, t, half * u)
+            self.base.step(system, t + half * u, (k - half) * u)
+            err = self.error(system, saved[1][0], y1)
+            if err > 1.0:
+                self._restore(system, saved, t)
+            else:
+                y = system.Y if getattr(system, "real_mask", None) is None else system.Y[system.real_mask]
+                np.maximum(self._peak, np.abs(y), out=self._peak)
+            return err
+        finally:
+            self._free(system, saved)
+
+    def _taken(self, k: int) -> None:
+        self.smallest = k if self.smallest is None else min(self.smallest, k)
+        self.largest = k if self.largest is None else max(self.largest, k)
+
     def step(self, system, t, h, limit: int | None = None):
-        """Take one accepted step of ``k * h`` (k <= ``limit`` units), return it."""
-        while True:
-            k = min(self.factor, limit or self.factor)
-            if k < 2:  # the smallest unit cannot be checked by halving: take it, try 2 next
-                self.factor = min(self.h_max_factor, 2)
-                return self.base.step(system, t, h)
-            saved = self._save(system)
-            try:
-                self.base.step(system, t, k * h)
-                y1 = system.Y.copy()
-                self._restore(system, saved, t)
-                half = k // 2
-                self.base.step(system, t, half * h)
-                self.base.step(system, t + half * h, (k - half) * h)
-                err = float(np.max(np.abs(system.Y - y1) / (self.atol + self.rtol * np.abs(system.Y)))) / (2 ** self.order - 1) \
-                    if system.Y.size else 0.0
-                if err <= 1.0:
-                    self.accepted += 1
-                    grow = 2 if err < 0.25 else 1
-                    self.factor = min(self.h_max_factor, k * grow)
-                    return k * h
+        """Take accepted steps from ``t`` up to a whole number of ``h`` (at most ``limit``); return it."""
+        u = self._tick = h / self.unit
+        room = (limit or self.h_max_factor) * self.unit
+        k_max = self.h_max_factor * self.unit
+        done, rejections = 0, 0    # ticks taken in this call; rejections at the current point
+        while done == 0 or done % self.unit:
+            k = max(1, min(self.k, k_max, room - done))
+            if k < 2 or rejections >= 2:
+                self.base.step(system, t + done * u, u)   # one tick: unchecked
+                self.min_steps += 1
+                self._taken(1)
+                done, rejections, self.k = done + 1, 0, 2
+                continue
+            err = self._trial(system, t + done * u, k, u)
+            fac = self._factor(err)
+            if err <= 1.0:
+                self.accepted += 1
+                self._taken(k)
+                grow = 1.0 if rejections else self.grow_max
+                self.k = max(1, min(k_max, int(k * min(grow, max(self.shrink_min, fac)))))
+                done, rejections = done + k, 0
+            else:
                 self.rejected += 1
-                self._restore(system, saved, t)
-                self.factor = max(1, k // 2)
-            finally:
-                self._free(system, saved)
+                rejections += 1
+                self.k = max(1, int(k * min(self.safety, max(self.shrink_min, fac))))
+        return (done // self.unit) * h
 
 
 ALGORITHMS = {"jacobi": Jacobi, "gauss-seidel": GaussSeidel, "adaptive": StepDoubling}

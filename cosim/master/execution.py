@@ -17,27 +17,40 @@ from cosim.results import Table
 
 
 class Observer:
-    """Records ``time`` and the system's output vector at every output point."""
+    """Records ``time`` and the system's output vector at every output point.
+
+    Numeric outputs (Real, Integer, Boolean as 0/1) go to :meth:`table`; String outputs,
+    if any, to :attr:`strings` (column name -> one value per row).
+    """
 
     def __init__(self, names=None):
         self.names = names
         self.rows: list[np.ndarray] = []
         self.columns = ["time"] + list(names or [])
+        self.strings: dict[str, list] = {}
 
     def start(self, system) -> None:
         self.columns = ["time"] + system.y_names
         self.select = None
+        s_names = list(getattr(system, "s_names", []))
+        self._text = list(range(len(s_names)))
         if self.names is not None:
             idx = {n: i for i, n in enumerate(system.y_names)}
-            missing = [n for n in self.names if n not in idx]
+            sidx = {n: i for i, n in enumerate(s_names)}
+            missing = [n for n in self.names if n not in idx and n not in sidx]
             if missing:
                 raise ConfigurationError(f"cannot record {', '.join(missing)}: not an output of the system")
-            self.select = np.array([idx[n] for n in self.names], dtype=int)
-            self.columns = ["time"] + list(self.names)
+            self.select = np.array([idx[n] for n in self.names if n in idx], dtype=int)
+            self.columns = ["time"] + [n for n in self.names if n in idx]
+            self._text = [sidx[n] for n in self.names if n in sidx]
+        self.strings = {s_names[i]: [] for i in self._text}
+        self._text_lists = list(self.strings.values())
 
     def observe(self, t: float, system) -> None:
         y = system.Y if self.select is None else system.Y[self.select]
         self.rows.append(np.concatenate([[t], y]))
+        for i, column in zip(self._text, self._text_lists):
+            column.append(system.S[i])
 
     def table(self, meta=None) -> Table:
         data = np.array(self.rows) if self.rows else np.zeros((0, len(self.columns)))
@@ -50,6 +63,8 @@ class RunResult:
     steps: int
     final_time: float
     info: dict = field(default_factory=dict)
+    #: String outputs: column name -> values at the rows of ``table``
+    strings: dict = field(default_factory=dict)
 
 
 class Execution:
@@ -169,6 +184,6 @@ class Execution:
                 sys.slaves[inst].free()
         info = {"algorithm": self.algorithm.name, "step_s": self.h}
         if self.algorithm.adaptive:
-            info.update(accepted=self.algorithm.accepted, rejected=self.algorithm.rejected)
+            info.update(self.algorithm.stats())
         return RunResult(self.observer.table({"algorithm": self.algorithm.name, "step_s": self.h}),
-                         n, start + n * self.h, info)
+                         n, start + n * self.h, info, dict(self.observer.strings))

@@ -11,6 +11,12 @@ name, the simulation time, the call and the FMU's own log messages. Real values 
 exchanged through ctypes arrays allocated once per port group (``FMU2Slave.getReal`` builds
 new arrays on every call); an output block can be bound to a slice of the system's output
 vector so that ``fmi2GetReal`` writes straight into it.
+
+Integer and Boolean ports travel as float64 values too (exact for every 32-bit integer), and
+go through ``fmi2GetInteger``/``fmi2SetInteger``/``fmi2GetBoolean``/``fmi2SetBoolean``;
+String ports have their own block of Python strings (``fmi2GetString``/``fmi2SetString``).
+Every block calls the FMI function of its variables' type: a Real call on an Integer
+variable is refused by the FMU (pythonfmu: "Get Float64 is not allowed").
 """
 from __future__ import annotations
 
@@ -44,11 +50,18 @@ def load_description(path: Path, instance: str):
     return md
 
 
+#: FMI 2.0 variable types whose values live in the system's float64 vector
+NUMERIC_TYPES = ("Real", "Integer", "Boolean")
+
+
 class PortBlock:
     """A fixed list of Real variables of one slave, exchanged as one numpy array."""
 
     def __init__(self, slave: "FMUSlave", names):
         self.slave, self.names = slave, list(names)
+        wrong = [n for n in self.names if slave.variable(n).type != "Real"]
+        if wrong:
+            raise ConfigurationError(f"component '{slave.name}': {', '.join(wrong)} are not Real variables")
         vrs = [slave.vr(n) for n in self.names]
         self.n = len(vrs)
         self._vr = (ctypes.c_uint * self.n)(*vrs)
@@ -82,6 +95,66 @@ class PortBlock:
         if self.n:
             s = self.slave
             s._raw("fmi2SetReal", s._raw_set_real, s._component, self._vr, self.n, self._buf)
+
+
+class TypedBlock:
+    """Variables of any numeric type (Real, Integer, Boolean) as one float64 array.
+
+    Each type goes through its own ``fmi2Get*``/``fmi2Set*`` call (FMPy's wrappers: these
+    ports are few, so the per-call cost does not matter); Booleans are 0.0/1.0 here.
+    """
+
+    def __init__(self, slave: "FMUSlave", names):
+        self.slave, self.names = slave, list(names)
+        self.n = len(self.names)
+        self.values = np.zeros(self.n)
+        self._groups = []   # (type, positions in values, value references)
+        for kind in NUMERIC_TYPES:
+            pos = [i for i, n in enumerate(self.names) if slave.variable(n).type == kind]
+            if pos:
+                self._groups.append((kind, np.array(pos), [slave.vr(self.names[i]) for i in pos]))
+        other = [n for n in self.names if slave.variable(n).type not in NUMERIC_TYPES]
+        if other:
+            raise ConfigurationError(f"component '{slave.name}': {', '.join(other)} are not numeric variables")
+
+    def get(self) -> np.ndarray:
+        s = self.slave
+        for kind, pos, vrs in self._groups:
+            self.values[pos] = s._call(f"fmi2Get{kind}", getattr(s.fmu, f"get{kind}"), vrs)
+        return self.values
+
+    def set(self, values) -> None:
+        self.values[:] = values
+        self.write()
+
+    def write(self) -> None:
+        s = self.slave
+        for kind, pos, vrs in self._groups:
+            v = self.values[pos]
+            typed = v.tolist() if kind == "Real" else [int(x) for x in v] if kind == "Integer" \
+                else [bool(x) for x in v]
+            s._call(f"fmi2Set{kind}", getattr(s.fmu, f"set{kind}"), vrs, typed)
+
+
+class StringBlock:
+    """String variables of one slave, exchanged as a list of Python strings."""
+
+    def __init__(self, slave: "FMUSlave", names):
+        self.slave, self.names = slave, list(names)
+        self.n = len(self.names)
+        self._vrs = [slave.vr(n) for n in self.names]
+        self.values = [""] * self.n
+
+    def get(self) -> list:
+        if self.n:
+            raw = self.slave._call("fmi2GetString", self.slave.fmu.getString, self._vrs)
+            self.values = [b.decode("utf-8", "replace") if isinstance(b, bytes) else (b or "") for b in raw]
+        return self.values
+
+    def set(self, values) -> None:
+        self.values = [str(v) for v in values]
+        if self.n:
+            self.slave._call("fmi2SetString", self.slave.fmu.setString, self._vrs, self.values)
 
 
 class FMUSlave:
@@ -128,8 +201,16 @@ class FMUSlave:
             self._ft, self._ft_unknown = ft, unknown
         return self._ft_unknown or input_name in self._ft
 
-    def block(self, names) -> PortBlock:
-        return PortBlock(self, names)
+    def block(self, names):
+        """The block of the FMI call matching the variables' type: :class:`PortBlock` (all
+        Real, the fast path), :class:`StringBlock` (all String) or :class:`TypedBlock`."""
+        names = list(names)
+        kinds = {self.variable(n).type for n in names}
+        if kinds <= {"Real"}:
+            return PortBlock(self, names)
+        if kinds == {"String"}:
+            return StringBlock(self, names)
+        return TypedBlock(self, names)
 
     # ---- status in one place ---------------------------------------------------------------
     def _fail(self, call: str, why) -> None:
@@ -206,14 +287,8 @@ class FMUSlave:
         v = self.variable(name)
         setter = {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger,
                   "Boolean": self.fmu.setBoolean, "String": self.fmu.setString}[v.type]
-        if v.type == "Integer":
-            value = int(value)
-        elif v.type == "Boolean":
-            value = bool(value)
-        elif v.type == "String":
-            value = str(value).encode() if not isinstance(value, bytes) else value
-        else:
-            value = float(value)
+        # the value was type-checked with the system (CoSystem.check); FMPy's setString encodes
+        value = {"Integer": int, "Boolean": bool, "String": str, "Real": float}[v.type](value)
         self._call(f"fmi2Set{v.type} ({name})", setter, [v.valueReference], [value])
 
     def enter_initialization(self) -> None:

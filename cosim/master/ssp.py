@@ -62,11 +62,22 @@ class SystemDescription:
         raise SSPError(f"{self.path}: no component '{name}'; components: {', '.join(c.name for c in self.components)}")
 
 
+def _boolean(text: str) -> bool:
+    if text not in ("true", "false", "1", "0"):   # xs:boolean
+        raise ValueError(f"{text!r} is not an xs:boolean (true, false, 1, 0)")
+    return text in ("true", "1")
+
+
 def _value(el) -> object:
-    for tag, conv in (("Real", float), ("Integer", int), ("Boolean", lambda v: v.lower() == "true"), ("String", str)):
+    """The typed value of an ``ssv:Parameter`` (the master checks it against the variable)."""
+    for tag, conv in (("Real", float), ("Integer", int), ("Boolean", _boolean), ("String", str)):
         node = el.find(f"ssv:{tag}", NS)
         if node is not None:
-            return conv(node.get("value"))
+            try:
+                return conv(node.get("value"))
+            except (TypeError, ValueError) as exc:
+                raise SSPError(f"parameter '{el.get('name')}': {tag} value {node.get('value')!r} is invalid "
+                               f"({exc})") from None
     raise SSPError(f"parameter '{el.get('name')}' has no Real/Integer/Boolean/String value")
 
 

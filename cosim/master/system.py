@@ -1,9 +1,11 @@
 """A connected system of slaves: checked connections and fast output-to-input transfer.
 
-Every connection is checked (both ends exist, output to input, same type, same unit, each
-input driven once) before any FMU is instantiated. Afterwards all connected outputs live
-in one vector ``Y`` (one block read per slave) and each slave's inputs are gathered from
-``Y`` with one fancy-index, ``u = factor * Y[idx] + offset``.
+Every connection and binding is checked before any FMU is instantiated (rules in
+``docs/master.md``): both ends exist, output to input, the same FMI type, each input driven
+once, compatible units, and every parameter binding of its variable's type. Afterwards all
+connected numeric outputs (Real, Integer, Boolean) live in one float64 vector ``Y`` (one
+block read per slave and type) and each slave's inputs are gathered from ``Y`` with one
+fancy-index, ``u = factor * Y[idx] + offset``; String outputs live in the list ``S``.
 
 Blocks that support it (:class:`~cosim.master.slave.PortBlock`) work without per-step
 allocations: an output block is bound to its slice of ``Y`` (``fmi2GetReal`` writes into
@@ -13,18 +15,104 @@ Other blocks (in-memory slaves) only need ``get()`` and ``set(values)``.
 """
 from __future__ import annotations
 
+import math
 from collections import defaultdict
+from dataclasses import dataclass
 
 import numpy as np
 
 from cosim.errors import ConfigurationError
+from cosim.fmi.units import BASE_UNITS, UnitError, base_exponents, exponent_vector
+
+TYPES = ("Real", "Integer", "Boolean", "String")
+_INT32 = (-2**31, 2**31 - 1)
 
 
 def _unit(var) -> str | None:
     unit = getattr(var, "unit", None)
     if unit is None and getattr(var, "declaredType", None) is not None:
         unit = getattr(var.declaredType, "unit", None)
-    return unit
+    return unit or None
+
+
+@dataclass(frozen=True)
+class Dimension:
+    """A unit as SI base-unit exponents and ``value_SI = factor * value + offset``.
+
+    ``exponents`` is None when the unit is neither defined in the FMU's UnitDefinitions
+    (with a BaseUnit) nor a unit string :mod:`cosim.fmi.units` can read.
+    """
+
+    exponents: tuple | None
+    factor: float = 1.0
+    offset: float = 0.0
+
+
+def unit_dimension(slave, name: str) -> Dimension:
+    """The dimension of unit ``name`` as the slave's modelDescription defines it, else parsed."""
+    md = getattr(slave, "md", None)
+    for u in getattr(md, "unitDefinitions", None) or []:
+        if u.name == name and u.baseUnit is not None:
+            b = u.baseUnit
+            return Dimension(exponent_vector({k: getattr(b, k) for k in BASE_UNITS}),
+                             float(b.factor), float(b.offset))
+    try:
+        return Dimension(exponent_vector(base_exponents(name)))
+    except UnitError:
+        return Dimension(None)
+
+
+def unit_conversion(where: str, src_slave, src, dst_slave, dst) -> tuple[float, float]:
+    """``(scale, shift)`` taking a value in the start's unit to the end's unit, or refuse.
+
+    Rules (``docs/master.md``): an input without a unit accepts any; an output without a
+    unit cannot drive an input that declares one; declared units must have the same
+    base-unit exponents (the connection's LinearTransformation never makes up for a
+    mismatch); units of the same dimension with different factors or offsets (``mm`` and
+    ``m``) are converted; units that cannot be resolved must have the same name.
+    """
+    us, ud = _unit(src), _unit(dst)
+    if ud is None:
+        return 1.0, 0.0
+    if us is None:
+        raise ConfigurationError(f"{where}: unit mismatch: the start declares no unit, the end expects '{ud}' "
+                                 "(declare the output's unit)")
+    ds, dd = unit_dimension(src_slave, us), unit_dimension(dst_slave, ud)
+    if ds.exponents is None or dd.exponents is None:
+        if us == ud:
+            return 1.0, 0.0
+        unknown = us if ds.exponents is None else ud
+        raise ConfigurationError(f"{where}: unit mismatch '{us}' -> '{ud}': '{unknown}' is not defined "
+                                 "(no UnitDefinitions entry with BaseUnit), so the units cannot be compared")
+    if ds.exponents != dd.exponents:
+        raise ConfigurationError(f"{where}: unit mismatch '{us}' -> '{ud}' (base-unit exponents "
+                                 f"{_dims(ds.exponents)} vs {_dims(dd.exponents)}); a factor does not convert dimensions")
+    return ds.factor / dd.factor, (ds.offset - dd.offset) / dd.factor
+
+
+def _dims(exps: tuple) -> str:
+    return " ".join(f"{b}{e}" if e != 1 else b for b, e in zip(BASE_UNITS, exps) if e) or "1"
+
+
+def check_value(where: str, var, value) -> None:
+    """Refuse a binding whose value does not fit the variable's FMI type."""
+    kind = var.type
+    is_bool = isinstance(value, (bool, np.bool_))
+    is_num = isinstance(value, (int, float, np.integer, np.floating)) and not is_bool
+    if kind == "Real":
+        ok = is_num
+    elif kind == "Integer":
+        ok = is_num and math.isfinite(float(value)) and float(value).is_integer() \
+            and _INT32[0] <= value <= _INT32[1]
+    elif kind == "Boolean":
+        ok = is_bool
+    else:
+        ok = isinstance(value, str)
+    if not ok:
+        allowed = {"Real": "a number (not a Boolean or String)", "Integer": "a whole number in the 32-bit range",
+                   "Boolean": "true or false (not a number or String)", "String": "a String"}[kind]
+        raise ConfigurationError(f"{where} = {value!r} ({type(value).__name__}) does not fit the {kind} variable; "
+                                 f"allowed: {allowed}")
 
 
 class CoSystem:
@@ -57,32 +145,52 @@ class CoSystem:
         return self.slaves[inst].variable(name)
 
     def check(self) -> None:
-        """Raise ConfigurationError for any connection that cannot work."""
+        """Raise ConfigurationError for any connection or binding that cannot work."""
         driven = {}
+        self.conversions = []   # per connection: (scale, shift) of the value, start -> end
         for c in self.connections:
-            src, dst = self._var(c.start, c.start_connector), self._var(c.end, c.end_connector)
-            where = f"connection {c.start}.{c.start_connector} -> {c.end}.{c.end_connector}"
-            if src.causality != "output":
-                raise ConfigurationError(f"{where}: start is a '{src.causality}', not an output")
-            if dst.causality != "input":
-                raise ConfigurationError(f"{where}: end is a '{dst.causality}', not an input")
-            if src.type != dst.type or src.type not in ("Real", "Integer"):
-                raise ConfigurationError(f"{where}: types {src.type} -> {dst.type} are incompatible")
-            us, ud = _unit(src), _unit(dst)
-            if (us or "1") != (ud or "1") and c.factor == 1.0:
-                raise ConfigurationError(f"{where}: unit mismatch '{us}' -> '{ud}' (no conversion given)")
-            key = (c.end, c.end_connector)
-            if key in driven:
-                raise ConfigurationError(f"{where}: input already driven by {driven[key]}")
-            driven[key] = f"{c.start}.{c.start_connector}"
+            self.conversions.append(self._check_connection(c, driven))
         for inst, values in self.parameters.items():
-            for name in values:
+            for name, value in values.items():
                 var = self._var(inst, name)
+                where = f"parameter binding {inst}.{name}"
                 if var.causality not in ("parameter", "input") and var.variability != "fixed":
-                    raise ConfigurationError(f"parameter binding {inst}.{name}: variable is a '{var.causality}', "
-                                             "not a parameter or input")
+                    raise ConfigurationError(f"{where}: variable is a '{var.causality}', not a parameter or input")
+                check_value(where, var, value)
+        for inst, names in self.record.items():
+            for name in names:
+                if self._var(inst, name).type not in TYPES:
+                    raise ConfigurationError(f"cannot record {inst}.{name}: type {self._var(inst, name).type}")
+
+    def _check_connection(self, c, driven: dict) -> tuple[float, float]:
+        src, dst = self._var(c.start, c.start_connector), self._var(c.end, c.end_connector)
+        where = f"connection {c.start}.{c.start_connector} -> {c.end}.{c.end_connector}"
+        if src.causality != "output":
+            raise ConfigurationError(f"{where}: start is a '{src.causality}', not an output")
+        if dst.causality != "input":
+            raise ConfigurationError(f"{where}: end is a '{dst.causality}', not an input")
+        if src.type != dst.type or src.type not in TYPES:
+            raise ConfigurationError(f"{where}: types {src.type} -> {dst.type} are incompatible "
+                                     "(a connection joins two variables of one FMI type)")
+        key = (c.end, c.end_connector)
+        if key in driven:
+            raise ConfigurationError(f"{where}: input already driven by {driven[key]}")
+        driven[key] = f"{c.start}.{c.start_connector}"
+        if src.type != "Real":
+            if c.factor != 1.0 or c.offset != 0.0:
+                raise ConfigurationError(f"{where}: a LinearTransformation (factor {c.factor}, offset {c.offset}) "
+                                         f"applies to Real connections only, not {src.type}")
+            return 1.0, 0.0
+        return unit_conversion(where, self.slaves[c.start], src, self.slaves[c.end], dst)
 
     # ---- transfer ---------------------------------------------------------------------------
+    def _groups(self, inst: str, names) -> tuple[list, list, list]:
+        """``names`` split by how they travel: Real, other numeric (Integer/Boolean), String."""
+        kinds = [self.slaves[inst].variable(n).type for n in names]
+        return ([n for n, k in zip(names, kinds) if k == "Real"],
+                [n for n, k in zip(names, kinds) if k in ("Integer", "Boolean")],
+                [n for n, k in zip(names, kinds) if k == "String"])
+
     def prepare(self) -> None:
         """Allocate the port blocks and the gather indices (after instantiation)."""
         outs = defaultdict(list)
@@ -91,32 +199,72 @@ class CoSystem:
                 outs[c.start].append(c.start_connector)
         for inst, names in self.record.items():
             outs[inst] += [n for n in names if n not in outs[inst]]
-        self.offsets, pos = {}, 0
-        self.y_names = []
+        self.y_names, self.s_names, groups = [], [], {}
         for inst in self.names:
-            names = outs.get(inst, [])
-            self.offsets[inst] = pos
-            self.y_names += [f"{inst}.{n}" for n in names]
-            pos += len(names)
-        self.Y = np.zeros(pos)
-        self.out_blocks, self._readers = {}, {}
+            real, discrete, text = groups[inst] = self._groups(inst, outs.get(inst, []))
+            self.y_names += [f"{inst}.{n}" for n in real + discrete]
+            self.s_names += [f"{inst}.{n}" for n in text]
+        self.Y = np.zeros(len(self.y_names))
+        self.S = [""] * len(self.s_names)
+        #: True for the Real entries of Y (what an error estimate may compare)
+        self.real_mask = np.zeros(len(self.y_names), dtype=bool)
+        self._read_list, pos, spos = [], 0, 0
         for inst in self.names:
-            blk = self.out_blocks[inst] = self.slaves[inst].block(outs.get(inst, []))
-            self._readers[inst] = self._reader(blk, self.offsets[inst])
+            real, discrete, text = groups[inst]
+            self.real_mask[pos:pos + len(real)] = True
+            for names in (real, discrete):
+                if names:
+                    self._read_list.append((inst, self._reader(self.slaves[inst].block(names), pos)))
+                    pos += len(names)
+            if text:
+                self._read_list.append((inst, self._string_reader(self.slaves[inst].block(text), spos)))
+                spos += len(text)
         index = {name: i for i, name in enumerate(self.y_names)}
+        sindex = {name: i for i, name in enumerate(self.s_names)}
         ins = defaultdict(list)
-        for c in self.connections:
-            ins[c.end].append((c.end_connector, index[f"{c.start}.{c.start_connector}"], c.factor, c.offset))
-        self.in_blocks, self.gather, self._writers = {}, {}, {}
+        for c, (scale, shift) in zip(self.connections, self.conversions):
+            src = f"{c.start}.{c.start_connector}"
+            # unit conversion first, then the connection's own LinearTransformation
+            ins[c.end].append((c.end_connector, index.get(src, sindex.get(src)), c.factor * scale,
+                               c.factor * shift + c.offset))
+        self._write_list = []
         for inst in self.names:
-            rows = ins.get(inst, [])
-            blk = self.in_blocks[inst] = self.slaves[inst].block([r[0] for r in rows])
-            self.gather[inst] = (np.array([r[1] for r in rows], dtype=int),
-                                 np.array([r[2] for r in rows]), np.array([r[3] for r in rows]))
-            self._writers[inst] = self._writer(blk, *self.gather[inst])
+            rows = {r[0]: r for r in ins.get(inst, [])}
+            real, discrete, text = self._groups(inst, list(rows))
+            for names in (real, discrete):
+                if names:
+                    blk = self.slaves[inst].block(names)
+                    sel = [rows[n] for n in names]
+                    self._write_list.append((inst, self._writer(
+                        blk, np.array([r[1] for r in sel], dtype=int), np.array([r[2] for r in sel]),
+                        np.array([r[3] for r in sel]))))
+            if text:
+                self._write_list.append((inst, self._string_writer(self.slaves[inst].block(text),
+                                                                   [rows[n][1] for n in text])))
         self.slave_list = [self.slaves[inst] for inst in self.names]
-        self._read_list = [f for f in (self._readers[i] for i in self.names) if f is not None]
-        self._write_list = [f for f in (self._writers[i] for i in self.names) if f is not None]
+        self._readers = {i: [f for j, f in self._read_list if j == i] for i in self.names}
+        self._writers = {i: [f for j, f in self._write_list if j == i] for i in self.names}
+        self._read_all = [f for _, f in self._read_list]
+        self._write_all = [f for _, f in self._write_list]
+
+    def _string_reader(self, blk, o: int):
+        def read():
+            self.S[o:o + blk.n] = blk.get()
+        return read
+
+    def _string_writer(self, blk, idx: list):
+        def write():
+            blk.set([self.S[i] for i in idx])
+        return write
+
+    def snapshot(self):
+        """Copy of the exchanged values (``Y`` and ``S``), for a rollback."""
+        return self.Y.copy(), list(self.S)
+
+    def restore(self, snap) -> None:
+        """Put back the values of :meth:`snapshot` (in place: readers hold views of ``Y``)."""
+        self.Y[:] = snap[0]
+        self.S[:] = snap[1]
 
     def _reader(self, blk, o: int):
         """A function reading the block into ``Y[o:o+n]`` (None if the block is empty)."""
@@ -156,21 +304,19 @@ class CoSystem:
         return write
 
     def read_outputs(self, inst: str) -> None:
-        read = self._readers[inst]
-        if read is not None:
+        for read in self._readers[inst]:
             read()
 
     def read_all(self) -> None:
-        for read in self._read_list:
+        for read in self._read_all:
             read()
 
     def write_inputs(self, inst: str) -> None:
-        write = self._writers[inst]
-        if write is not None:
+        for write in self._writers[inst]:
             write()
 
     def write_all(self) -> None:
-        for write in self._write_list:
+        for write in self._write_all:
             write()
 
     # ---- structure ---------------------------------------------------------------------------
