@@ -77,11 +77,13 @@ class StepDoubling(Algorithm):
     never passes the ``limit`` (the next output point). The controller (see
     ``docs/master.md``):
 
-    - the next step is ``H * clamp(safety * err**(-1/(order+1)), shrink_min, grow_max)``,
-      rounded down to ticks; it does not grow right after a rejection;
+    - the next step is ``H * clamp(safety * err**(-1/(order+1)), shrink_min, grow_max)``
+      (at most ``safety`` after a rejection), used rounded down to ticks; it does not grow
+      right after a rejection;
     - at most two rejections at one point: after the second, one tick is taken;
     - one tick cannot be checked by halving: it is taken unchecked and counted in
-      ``min_steps``.
+      ``min_steps``; when the estimate asked for less than a tick, the step grows back
+      from the estimate by ``grow_max`` per tick before it is checked again.
 
     Parameters
     ----------
@@ -119,7 +121,7 @@ class StepDoubling(Algorithm):
         self.rtol, self.atol, self.order, self.h_max_factor = rtol, atol, order, h_max_factor
         self.refine, self.grow_max, self.shrink_min, self.safety = refine, grow_max, shrink_min, safety
         self.unit = 2 ** refine
-        self.k = self.unit           # next trial step, in ticks (starts at h)
+        self.k = float(self.unit)    # next trial step, in ticks (starts at h; may fall below 1)
         self.accepted = self.rejected = self.min_steps = 0
         self.smallest = self.largest = None   # ticks
         self._peak = None                     # largest |y| so far, per Real output
@@ -204,12 +206,13 @@ class StepDoubling(Algorithm):
         k_max = self.h_max_factor * self.unit
         done, rejections = 0, 0    # ticks taken in this call; rejections at the current point
         while done == 0 or done % self.unit:
-            k = max(1, min(self.k, k_max, room - done))
+            k = max(1, min(int(self.k), k_max, room - done))
             if k < 2 or rejections >= 2:
                 self.base.step(system, t + done * u, u)   # one tick: unchecked
                 self.min_steps += 1
                 self._taken(1)
-                done, rejections, self.k = done + 1, 0, 2
+                # the estimate may ask for less than a tick: grow back from it, not from 2 at once
+                done, rejections, self.k = done + 1, 0, min(k_max, max(1.0, self.k) * self.grow_max)
                 continue
             err = self._trial(system, t + done * u, k, u)
             fac = self._factor(err)
@@ -217,12 +220,12 @@ class StepDoubling(Algorithm):
                 self.accepted += 1
                 self._taken(k)
                 grow = 1.0 if rejections else self.grow_max
-                self.k = max(1, min(k_max, int(k * min(grow, max(self.shrink_min, fac)))))
+                self.k = min(k_max, k * min(grow, max(self.shrink_min, fac)))
                 done, rejections = done + k, 0
             else:
                 self.rejected += 1
                 rejections += 1
-                self.k = max(1, int(k * min(self.safety, max(self.shrink_min, fac))))
+                self.k = k * min(self.safety, max(self.shrink_min, fac))
         return (done // self.unit) * h
 
 
