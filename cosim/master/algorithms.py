@@ -211,8 +211,9 @@ class StepDoubling(Algorithm):
                 self.base.step(system, t + done * u, u)   # one tick: unchecked
                 self.min_steps += 1
                 self._taken(1)
-                # the estimate may ask for less than a tick: grow back from it, not from 2 at once
-                done, rejections, self.k = done + 1, 0, min(k_max, max(1.0, self.k) * self.grow_max)
+                if self.k < 2:  # the estimate asked for less than a tick: grow back from it
+                    self.k = min(k_max, max(1.0, self.k) * self.grow_max)
+                done, rejections = done + 1, 0
                 continue
             err = self._trial(system, t + done * u, k, u)
             fac = self._factor(err)

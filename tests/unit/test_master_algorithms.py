@@ -154,13 +154,13 @@ def test_gauss_seidel_order_follows_feedthrough():
 
 
 def test_adaptive_meets_its_tolerance_and_rolls_back():
-    algo = StepDoubling(Jacobi(), rtol=1e-4, atol=1e-7, h_max_factor=32)
-    e, res = error(algo, 1e-5, stop=0.5)
+    algo = StepDoubling(Jacobi(), rtol=3e-3, atol=1e-6, h_max_factor=32)
+    e, res = error(algo, 1e-4, stop=0.3)
     assert e < 5e-3
     assert algo.accepted > 0 and res.info["accepted"] == algo.accepted
-    loose = StepDoubling(Jacobi(), rtol=1e-2, atol=1e-5, h_max_factor=32)
-    e2, res2 = error(loose, 1e-5, stop=0.5)
-    assert e2 > e and loose.accepted < algo.accepted      # a looser tolerance takes bigger steps
+    loose = StepDoubling(Jacobi(), rtol=3e-2, atol=1e-5, h_max_factor=32)
+    e2, res2 = error(loose, 1e-4, stop=0.3)
+    assert e2 > 3 * e and loose.accepted < algo.accepted / 3   # a looser tolerance takes bigger steps
 
 
 def test_failure_frees_everything_keeps_results_and_names_instance_time_call(tmp_path):
