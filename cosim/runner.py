@@ -159,8 +159,10 @@ def is_vehicle(desc) -> bool:
 
 
 def _all_outputs(system) -> dict:
-    """``{instance: [every output variable]}``: what a generic system records."""
-    return {inst: [n for n, v in slave.variables.items() if v.causality == "output"]
+    """``{instance: [every output variable]}``: what a generic system records (Enumerations,
+    which the master does not exchange, left out)."""
+    from cosim.master.system import TYPES
+    return {inst: [n for n, v in slave.variables.items() if v.causality == "output" and v.type in TYPES]
             for inst, slave in system.slaves.items()}
 
 

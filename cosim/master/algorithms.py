@@ -212,7 +212,7 @@ class StepDoubling(Algorithm):
                 self.min_steps += 1
                 self._taken(1)
                 if self.k < 2:  # the estimate asked for less than a tick: grow back from it
-                    self.k = min(k_max, max(1.0, self.k) * self.grow_max)
+                    self.k = min(k_max, self.k * self.grow_max)
                 done, rejections = done + 1, 0
                 continue
             err = self._trial(system, t + done * u, k, u)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import textwrap
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -25,6 +24,7 @@ from cosim.fmi.build import build_fmu
 from cosim.fmi.ssp import write_ssp
 from cosim.master import Execution, GaussSeidel, Jacobi, StepDoubling, load_system
 from cosim.master.ssp import SSPError
+from test_master_fmus import _rewrite_ssd  # the SSD edit the other master tests use
 
 RATE, PREFIX, H, STOP = 10.0, "n=", 0.01, 1.0
 
@@ -197,17 +197,6 @@ def test_every_type_is_connected_recorded_and_matches_fmpy(fmus, tmp_path, fmpy_
 def test_boolean_and_integer_bindings_are_typed(fmus, tmp_path):
     res, _ = _run(fmus, tmp_path, Jacobi(), {"counter": {"rate": RATE, "enabled": False, "prefix": "k"}})
     assert np.all(res.table["counter.count"] == 0) and set(res.strings["counter.label"]) == {"k0"}
-
-
-def _rewrite_ssd(ssp, old, new):
-    with zipfile.ZipFile(ssp) as zf:
-        items = {n: zf.read(n) for n in zf.namelist()}
-    assert old.encode() in items["SystemStructure.ssd"]
-    items["SystemStructure.ssd"] = items["SystemStructure.ssd"].replace(old.encode(), new.encode())
-    with zipfile.ZipFile(ssp, "w") as zf:
-        for n, data in items.items():
-            zf.writestr(n, data)
-    return ssp
 
 
 @pytest.mark.parametrize("old,new,match", [
