@@ -213,6 +213,8 @@ def run(o: RunOptions, progress=None):
     res = ex.run(o.stop, partial_csv=partial, progress=progress)
     table = canonical_table(res.table) if system.vehicle else res.table
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)
+    # the adaptive controller's counts also go into results.csv's header
+    table.meta.update({k: res.info[k] for k in ("accepted", "rejected", "min_steps") if k in res.info})
     summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "stop_s": o.stop, "step_s": o.step,
                "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "steps": res.steps,
                "dropped_bindings": dropped, **res.info,

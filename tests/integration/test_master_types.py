@@ -263,3 +263,10 @@ def test_rail_cosim_run_on_a_system_that_is_not_a_vehicle(fmus, tmp_path, capsys
     assert Path(summary["plot"]).name == "outputs.png" and Path(summary["plot"]).stat().st_size > 0
     assert summary["steps"] == 50
     capsys.readouterr()
+    # the adaptive controller's counts are in the summary and in the CSV header
+    assert main(["run", str(ssp), "--stop", "0.2", "--step", "0.01", "--algorithm", "adaptive",
+                 "--out", str(out / "adaptive"), "--json"]) == 0
+    summary = json.loads((out / "adaptive" / "summary.json").read_text())
+    assert summary["accepted"] > 0 and summary["rejected"] >= 0 and "min_steps" in summary
+    assert Table.from_csv(out / "adaptive" / "results.csv").meta["accepted"] == str(summary["accepted"])
+    capsys.readouterr()
