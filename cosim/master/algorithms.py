@@ -90,7 +90,8 @@ class StepDoubling(Algorithm):
     base : Algorithm
         The fixed-step algorithm used for the trial steps (default Jacobi).
     rtol, atol : float
-        Tolerances on every connected Real output: a step is accepted when
+        Tolerances on the compared outputs (those without direct feedthrough, see
+        :meth:`error`): a step is accepted when
         ``err = max |y_2 - y_1| / (atol + rtol max(|y_0|, |y_2|, m)) / (2^p - 1) <= 1`` (y_0 at
         the start of the step, y_1 after one step, y_2 after two half steps, m the largest
         |y| of the output so far).
@@ -159,9 +160,13 @@ class StepDoubling(Algorithm):
         Each output is scaled by ``atol + rtol * max(|y(t)|, |y(t + H)|, m)`` with ``m`` the
         largest magnitude the output has had so far in the run: the error of a coupled
         output with direct feedthrough is first order in ``H``, and relative to ``|y|``
-        alone it would not shrink with the step where the output crosses zero.
+        alone it would not shrink with the step where the output crosses zero. Only the
+        system's ``error_mask`` is compared: the Real outputs without direct feedthrough
+        when there are any (a feedthrough output after a step is a function of the inputs
+        of the step's start, and its difference between one and two steps measures how
+        stale those were, not an error that accumulates), else every Real output.
         """
-        mask = getattr(system, "real_mask", None)
+        mask = getattr(system, "error_mask", None)
         y2 = system.Y
         if mask is not None:
             y0, y1, y2 = y0[mask], y1[mask], y2[mask]
@@ -188,14 +193,15 @@ class StepDoubling(Algorithm):
             err = self.error(system, saved[1][0], y1)
             if err > 1.0:
                 self._restore(system, saved, t)
-            else:
-                y = system.Y if getattr(system, "real_mask", None) is None else system.Y[system.real_mask]
-                np.maximum(self._peak, np.abs(y), out=self._peak)
             return err
         finally:
             self._free(system, saved)
 
-    def _taken(self, k: int) -> None:
+    def _taken(self, system, k: int) -> None:
+        """Book a step of ``k`` ticks that was kept (checked or not)."""
+        if self._peak is not None:
+            y = system.Y if getattr(system, "error_mask", None) is None else system.Y[system.error_mask]
+            np.maximum(self._peak, np.abs(y), out=self._peak)
         self.smallest = k if self.smallest is None else min(self.smallest, k)
         self.largest = k if self.largest is None else max(self.largest, k)
 
@@ -210,7 +216,7 @@ class StepDoubling(Algorithm):
             if k < 2 or rejections >= 2:
                 self.base.step(system, t + done * u, u)   # one tick: unchecked
                 self.min_steps += 1
-                self._taken(1)
+                self._taken(system, 1)
                 if self.k < 2:  # the estimate asked for less than a tick: grow back from it
                     self.k = min(k_max, self.k * self.grow_max)
                 done, rejections = done + 1, 0
@@ -219,7 +225,7 @@ class StepDoubling(Algorithm):
             fac = self._factor(err)
             if err <= 1.0:
                 self.accepted += 1
-                self._taken(k)
+                self._taken(system, k)
                 grow = 1.0 if rejections else self.grow_max
                 self.k = min(k_max, k * min(grow, max(self.shrink_min, fac)))
                 done, rejections = done + k, 0

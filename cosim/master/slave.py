@@ -201,6 +201,13 @@ class FMUSlave:
             self._ft, self._ft_unknown = ft, unknown
         return self._ft_unknown or input_name in self._ft
 
+    def output_feedthrough(self, name: str) -> bool:
+        """True if output ``name`` depends directly on some input (unknown dependencies count)."""
+        if not hasattr(self, "_out_deps"):
+            self._out_deps = {o.variable.name: o.dependencies for o in self.md.outputs}
+        deps = self._out_deps.get(name)
+        return deps is None or len(deps) > 0
+
     def block(self, names):
         """The block of the FMI call matching the variables' type: :class:`PortBlock` (all
         Real, the fast path), :class:`StringBlock` (all String) or :class:`TypedBlock`."""

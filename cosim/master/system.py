@@ -208,10 +208,14 @@ class CoSystem:
         self.S = [""] * len(self.s_names)
         #: True for the Real entries of Y (what an error estimate may compare)
         self.real_mask = np.zeros(len(self.y_names), dtype=bool)
+        #: the Real outputs without direct feedthrough (states), where step errors accumulate
+        self.state_mask = np.zeros(len(self.y_names), dtype=bool)
         self._read_list, pos, spos = [], 0, 0
         for inst in self.names:
             real, discrete, text = groups[inst]
             self.real_mask[pos:pos + len(real)] = True
+            feeds = getattr(self.slaves[inst], "output_feedthrough", lambda name: False)
+            self.state_mask[pos:pos + len(real)] = [not feeds(n) for n in real]
             for names in (real, discrete):
                 if names:
                     self._read_list.append((inst, self._reader(self.slaves[inst].block(names), pos)))
@@ -245,6 +249,8 @@ class CoSystem:
         self._readers = {i: [f for j, f in self._read_list if j == i] for i in self.names}
         self._writers = {i: [f for j, f in self._write_list if j == i] for i in self.names}
         self._read_all = [f for _, f in self._read_list]
+        #: what an error estimate compares: the state-like Real outputs, else every Real one
+        self.error_mask = self.state_mask if self.state_mask.any() else self.real_mask
         self._write_all = [f for _, f in self._write_list]
 
     def _string_reader(self, blk, o: int):
