@@ -2,25 +2,30 @@
 
 Layout of the built archive (what the FMU sees at run time)::
 
-    resources/<slave>.py          the slave module (resources/slavemodule.txt names it)
-    resources/pythonfmu/...       pythonfmu's Python part
-    resources/<bundle item>/...   every bundled folder or module, e.g. resources/cosim/...
-    binaries/linux64/<Model>.so   pythonfmu's C wrapper
+    resources/slavemodule.txt              names the bootstrap module below
+    resources/_railcosim_<hash>_boot.py    generated bootstrap (loads the private root per instance)
+    resources/_railcosim_<hash>/           private root: the slave module, the bundled modules
+                                           (e.g. cosim/..., only those the slave can import, with
+                                           their data files) and pythonfmu's Python part, every
+                                           absolute import of them rewritten as a relative one
+    binaries/linux64/<Model>.so            pythonfmu's C wrapper
 
-pythonfmu puts ``resources/`` first on ``sys.path``, so ``from cosim.physics import ...``
-works inside the FMU when the ``cosim`` folder is bundled. A master that runs the FMU in a
-process that has already imported ``cosim`` (FMPy or libcosimpy in-process) uses that
-process's ``cosim`` instead: same code in this repository, but keep it in mind.
+Why (issue 10): pythonfmu runs all FMUs in the host's interpreter and imports by bare module
+names, so a bundled top-level ``cosim`` would be shared by every FMU in the process and shadow
+(or be shadowed by) the host's own. :mod:`cosim.fmi.isolate` explains the mechanism; the FMU
+needs only numpy and scipy from the host (and a Python that pythonfmu's binary can load).
 """
 from __future__ import annotations
 
 import importlib.util
 import inspect
+import os
 import sys
 from pathlib import Path
 from typing import Iterable, Sequence
 
 from ..errors import CosimError
+from .isolate import import_closure, isolate_fmu
 from .model_description import complete_model_description
 from .ports import Port
 
@@ -76,6 +81,26 @@ def _slave_class(module) -> type:
     return deepest[0]
 
 
+def _load_slave(slave_source: Path, bundle: Sequence[Path]):
+    """Import the slave module as pythonfmu does at build time; return (class, instance)."""
+    extra = [p for p in _search_path(slave_source, bundle) if p not in sys.path]
+    sys.path[:0] = extra
+    try:
+        name = f"_cosim_build_{slave_source.stem}"
+        spec = importlib.util.spec_from_file_location(name, slave_source)
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        cls = _slave_class(module)
+        return cls, cls(instance_name="build", resources=str(slave_source.parent))
+    except BuildError:
+        raise
+    except Exception as exc:
+        raise BuildError(f"{slave_source}: cannot instantiate the slave: {exc!r}") from exc
+    finally:
+        for p in extra:
+            sys.path.remove(p)
+
+
 def slave_ports(slave_source: Path, bundle: Sequence[Path] = ()) -> tuple[list[Port], bool]:
     """Instantiate the slave once, as pythonfmu does at build time, and read its ports.
 
@@ -92,27 +117,26 @@ def slave_ports(slave_source: Path, bundle: Sequence[Path] = ()) -> tuple[list[P
     has_state : bool
         True if the class is an ArraySlave (complete get/set/serialise FMU state).
     """
+    cls, instance = _load_slave(Path(slave_source), [Path(b) for b in bundle])
+    return _instance_ports(cls, instance, slave_source)
+
+
+def _instance_ports(cls, instance, slave_source) -> tuple[list[Port], bool]:
     from .slave import ArraySlave
-    extra = [p for p in _search_path(slave_source, bundle) if p not in sys.path]
-    sys.path[:0] = extra
-    try:
-        name = f"_cosim_build_{slave_source.stem}"
-        spec = importlib.util.spec_from_file_location(name, slave_source)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        cls = _slave_class(module)
-        instance = cls(instance_name="build", resources=str(slave_source.parent))
-    except BuildError:
-        raise
-    except Exception as exc:
-        raise BuildError(f"{slave_source}: cannot instantiate the slave: {exc!r}") from exc
-    finally:
-        for p in extra:
-            sys.path.remove(p)
     ports = getattr(instance, "ports", None)
     if ports is None:
         raise BuildError(f"{slave_source}: {cls.__name__} is not an ArraySlave; pass ports=")
     return list(ports), isinstance(instance, ArraySlave)
+
+
+def _with_own_package(slave_source: Path, bundle: list[Path]) -> list[Path]:
+    """Add this ``cosim`` package to the bundle when the slave imports it and it is missing:
+    an FMU that imported the host's ``cosim`` would not be self-contained."""
+    own = Path(__file__).resolve().parents[1]
+    if any(b.name == own.name for b in bundle):
+        return bundle
+    probe = import_closure(slave_source, [*bundle, own])
+    return [*bundle, own] if any(arc.startswith(own.name + "/") for arc in probe.values()) else bundle
 
 
 def build_fmu(slave_source: str | Path, out_dir: str | Path,
@@ -128,7 +152,9 @@ def build_fmu(slave_source: str | Path, out_dir: str | Path,
     out_dir : path-like
         Destination folder (created); the FMU is ``<ClassName>.fmu``.
     bundle : iterable of path-like
-        Folders or modules copied into ``resources/``, e.g. the ``cosim`` package folder.
+        Folders (packages) or modules the slave imports, e.g. the ``cosim`` package folder;
+        they go into the FMU's private root (only the modules the slave can reach). This
+        ``cosim`` package is added when the slave imports it and no bundle item is named so.
     ports : sequence of Port, optional
         Port list; default: read from an instance of the slave class.
     validate : bool
@@ -147,11 +173,13 @@ def build_fmu(slave_source: str | Path, out_dir: str | Path,
     """
     builder = _require_pythonfmu()
     slave_source, out_dir = Path(slave_source), Path(out_dir)
-    bundle = [Path(b) for b in bundle]
+    bundle = [Path(b).resolve() for b in bundle]
     _check_inputs(slave_source, bundle)
+    bundle = _with_own_package(slave_source.resolve(), bundle)
+    cls, instance = _load_slave(slave_source, bundle)
     has_state = False
     if ports is None:
-        ports, has_state = slave_ports(slave_source, bundle)
+        ports, has_state = _instance_ports(cls, instance, slave_source)
     undocumented = [p.name for p in ports if not p.description]
     if undocumented:  # docs/ports.md: every variable carries a description
         raise BuildError(f"{slave_source}: ports without description: {undocumented}")
@@ -165,7 +193,9 @@ def build_fmu(slave_source: str | Path, out_dir: str | Path,
         fmu = builder.build_FMU(slave_source, dest=out_dir, project_files=bundle, **capabilities)
     except Exception as exc:
         raise BuildError(f"pythonfmu failed to build {slave_source}: {exc!r}") from exc
+    isolate_fmu(Path(fmu), slave_source.resolve(), cls.__name__, bundle)
     complete_model_description(fmu, ports, capabilities)
+    os.chmod(fmu, 0o644)  # an archive like any other (mkstemp's rewrites leave 0600)
     if validate:
         _validate(Path(fmu))
     return Path(fmu)

@@ -58,9 +58,18 @@ def _resource_names(components: Sequence[tuple[str, Path]]) -> dict[Path, str]:
     return names
 
 
-def _add_connectors(comp: etree._Element, variables: Mapping[str, Any]) -> None:
+def _add_connectors(comp: etree._Element, variables: Mapping[str, Any], connected: set[str]) -> None:
+    """Every output and parameter, and the inputs that a connection feeds.
+
+    An input that nothing connects keeps its start value. Declaring it anyway breaks readers
+    that expect every declared input to have a source: FMPy's ``simulate_ssp`` fails with
+    ``UnboundLocalError 'start_p'`` (or silently wires it to the previous input's source), and
+    would overwrite it with 0 at every step.
+    """
     node = etree.SubElement(comp, _q(SSD, "Connectors"))
     for name, v in variables.items():
+        if v.causality == "input" and name not in connected:
+            continue
         conn = etree.SubElement(node, _q(SSD, "Connector"), name=name, kind=_KINDS[v.causality])
         type_node = etree.SubElement(conn, _q(SSC, v.type))
         if v.type == "Real" and v.unit:
@@ -176,6 +185,9 @@ def build_ssd(system_name: str, components: Sequence[tuple[str, Path]],
     system = etree.SubElement(root, _q(SSD, "System"), name=system_name)
     elements = etree.SubElement(system, _q(SSD, "Elements"))
     variables, unit_names, unit_defs = {}, [], {}
+    connected: dict[str, set[str]] = {}
+    for conn in connections or ():
+        connected.setdefault(conn[2], set()).add(conn[3])
     for instance, fmu in components:
         if instance in variables:
             raise SSPError(f"duplicate component name '{instance}'")
@@ -185,7 +197,7 @@ def build_ssd(system_name: str, components: Sequence[tuple[str, Path]],
         unit_names += [v.unit for v in variables[instance].values() if v.type == "Real" and v.unit]
         comp = etree.SubElement(elements, _q(SSD, "Component"), name=instance,
                                 type=FMU_TYPE, source=resources[Path(fmu).resolve()])
-        _add_connectors(comp, variables[instance])
+        _add_connectors(comp, variables[instance], connected.get(instance, set()))
         if instance in bindings:
             _add_bindings(comp, instance, bindings.pop(instance), variables[instance])
     if bindings:
@@ -200,6 +212,33 @@ def build_ssd(system_name: str, components: Sequence[tuple[str, Path]],
     _units_node(root, unit_names, unit_defs)
     if default_experiment:
         _default_experiment(root, default_experiment)
+    return root
+
+
+def build_ssv(system_name: str, components: Sequence[tuple[str, Path]],
+              parameter_bindings: Mapping[str, Mapping[str, Any]]) -> etree._Element:
+    """One ``ssv:ParameterSet`` with every binding under its qualified name ``instance.variable``.
+
+    For readers that take one parameter set for the whole system instead of the SSD's
+    per-component bindings: FMPy's ``simulate_ssp`` ignores the bindings and applies a set
+    given as ``parameter_set=fmpy.ssp.ssd.read_ssv(ssp, resource="resources/<name>.ssv")``,
+    matching ``instance.`` prefixes.
+    """
+    from fmpy import read_model_description
+    fmus = dict(components)
+    root = etree.Element(_q(SSV, "ParameterSet"), nsmap={"ssv": SSV, "ssc": SSC},
+                         version="1.0", name=system_name)
+    params = etree.SubElement(root, _q(SSV, "Parameters"))
+    for instance, values in parameter_bindings.items():
+        md = read_model_description(str(fmus[instance]), validate=False)
+        variables = {v.name: v for v in md.modelVariables}
+        for name, value in values.items():
+            v = variables[name]
+            tag, text = _format_value(v, value)
+            param = etree.SubElement(params, _q(SSV, "Parameter"), name=f"{instance}.{name}")
+            node = etree.SubElement(param, _q(SSV, tag), value=text)
+            if tag == "Real" and v.unit:
+                node.set("unit", v.unit)
     return root
 
 
@@ -222,7 +261,8 @@ def write_ssp(path: str | os.PathLike, system_name: str,
         Output -> input, same type and unit (no unit conversion anywhere downstream).
     parameter_bindings : mapping instance -> {variable: value}, optional
         Written inline as one ``ssv:ParameterSet`` per component (libcosim applies the
-        first set of each component; FMPy's SSP runner parses but ignores them).
+        first set of each component; FMPy's SSP runner parses but ignores them), and once
+        more as ``resources/<system_name>.ssv`` with qualified names (see :func:`build_ssv`).
     default_experiment : mapping, optional
         Keys ``start_time``, ``stop_time``, ``step_size`` (the latter as an OSP annotation).
 
@@ -248,6 +288,10 @@ def write_ssp(path: str | os.PathLike, system_name: str,
     path.parent.mkdir(parents=True, exist_ok=True)
     with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
         zf.writestr(SSD_FILE, data)
+        if parameter_bindings:
+            ssv = build_ssv(system_name, components, parameter_bindings)
+            zf.writestr(f"resources/{system_name}.ssv",
+                        etree.tostring(ssv, xml_declaration=True, encoding="UTF-8", pretty_print=True))
         for fmu, arc in resources.items():
             # FMUs are zips already: store them.
             zf.write(fmu, arc, compress_type=zipfile.ZIP_STORED)

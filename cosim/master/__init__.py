@@ -40,6 +40,7 @@ def load_system(path, parameters=None, replace=None, record=None) -> CoSystem:
         params.setdefault(inst, {}).update(values)
     system = CoSystem(slaves, desc.connections, params, record)
     system.dropped_bindings = dropped
+    system.description = desc  # keeps the unpacked SSP (the FMU files) as long as the system
     return system
 
 

@@ -18,11 +18,12 @@ import ctypes
 from pathlib import Path
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, defaultCallbacks
 
 from cosim.errors import ConfigurationError, SimulationError
+from cosim.master.archive import extract
 
 _STATUS = ["OK", "Warning", "Discard", "Error", "Fatal", "Pending"]
 #: instances that failed with an error/fatal status: never freed (see FMUSlave.free)
@@ -100,6 +101,7 @@ class FMUSlave:
         self.md = description or load_description(self.path, name)
         self.variables = {v.name: v for v in self.md.modelVariables}
         self.fmu = None
+        self._unzip = None  # the Extraction this instance runs from (removed by free)
         self.fatal = False
         self.time = 0.0
         self.log: list[str] = []
@@ -189,9 +191,14 @@ class FMUSlave:
 
     # ---- life cycle ------------------------------------------------------------------------
     def instantiate(self, start_time: float = 0.0, logging_on: bool = True) -> None:
-        unzip = extract(str(self.path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzip,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=self.name)
+        self._unzip = extract(self.path, prefix=f"cosim-fmu-{self.name}-")
+        try:
+            self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=str(self._unzip.path),
+                                 modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                 instanceName=self.name)
+        except BaseException:
+            self._remove_extraction()
+            raise
         cb = fmi2CallbackFunctions()
         cb.logger = fmi2CallbackLoggerTYPE(self._logger)
         cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
@@ -239,15 +246,18 @@ class FMUSlave:
         self._call("fmi2FreeFMUstate", self.fmu.freeFMUstate, state)
 
     def free(self) -> None:
-        """Terminate and free; never raises (used in ``finally``)."""
+        """Terminate and free, then remove the extraction; never raises (used in ``finally``)."""
         if self.fmu is None:
+            self._remove_extraction()
             return
         self._unbind_raw()
         if self.fatal:
             # pythonfmu 0.7.0 releases the instance's Python objects in its fatal path and again
             # in fmi2Terminate/fmi2FreeInstance, which crashes the process: the instance is leaked
+            # (its library stays loaded; the folder can go all the same on POSIX)
             _LEAKED.append(self.fmu)
             self.fmu = None
+            self._remove_extraction()
             return
         try:
             self.fmu.terminate()
@@ -258,3 +268,9 @@ class FMUSlave:
         except Exception:
             pass
         self.fmu = None
+        self._remove_extraction()
+
+    def _remove_extraction(self) -> None:
+        if self._unzip is not None:
+            self._unzip.cleanup()
+            self._unzip = None

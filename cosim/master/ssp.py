@@ -6,13 +6,12 @@ Only what the master needs: components (name, FMU source), connections (with
 """
 from __future__ import annotations
 
-import tempfile
 import xml.etree.ElementTree as ET
-import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from cosim.errors import CosimError
+from cosim.master.archive import ArchiveError, Extraction, extract
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -54,6 +53,20 @@ class SystemDescription:
     connections: list
     start_time: float | None = None
     stop_time: float | None = None
+    #: the unpacked archive the component sources point into (None for .ssd files and folders);
+    #: removed by :meth:`close`, or when the description is garbage, or at exit
+    workdir: Extraction | None = field(default=None, repr=False, compare=False)
+
+    def close(self) -> None:
+        """Remove the unpacked archive now (the components' FMU files go with it)."""
+        if self.workdir is not None:
+            self.workdir.cleanup()
+
+    def __enter__(self) -> "SystemDescription":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
     def component(self, name: str) -> Component:
         for c in self.components:
@@ -90,27 +103,37 @@ def _bindings(comp_el, base: Path) -> dict:
     return params
 
 
-def _open(path: Path) -> tuple[Path, Path]:
-    """Return (ssd file, base folder); archives are extracted to a temporary folder."""
+def _open(path: Path) -> tuple[Path, Path, Extraction | None]:
+    """Return (ssd file, base folder, extraction); archives are checked and extracted to a
+    temporary folder that the returned :class:`~cosim.master.archive.Extraction` removes."""
     if not path.exists():
         raise SSPError(f"{path}: no such SSP file or folder")
     if path.is_dir():
-        return path / "SystemStructure.ssd", path
+        return path / "SystemStructure.ssd", path, None
     if path.suffix == ".ssd":
-        return path, path.parent
+        return path, path.parent, None
     try:
-        tmp = Path(tempfile.mkdtemp(prefix="cosim-ssp-"))
-        with zipfile.ZipFile(path) as zf:
-            zf.extractall(tmp)
-    except zipfile.BadZipFile:
-        raise SSPError(f"{path}: not a zip archive (an .ssp must be one)") from None
-    return tmp / "SystemStructure.ssd", tmp
+        tmp = extract(path, prefix="cosim-ssp-")
+    except ArchiveError as exc:
+        raise SSPError(f"{exc} (an .ssp must be a zip archive within the limits)") from None
+    return tmp.path / "SystemStructure.ssd", tmp.path, tmp
 
 
 def read_ssp(path) -> SystemDescription:
     """Read an ``.ssp``, ``.ssd`` or SSP folder into a :class:`SystemDescription`."""
     path = Path(path)
-    ssd, base = _open(path)
+    ssd, base, workdir = _open(path)
+    try:
+        desc = _read(path, ssd, base)
+    except BaseException:
+        if workdir is not None:
+            workdir.cleanup()
+        raise
+    desc.workdir = workdir
+    return desc
+
+
+def _read(path: Path, ssd: Path, base: Path) -> SystemDescription:
     if not ssd.exists():
         raise SSPError(f"{path}: no SystemStructure.ssd inside")
     try:

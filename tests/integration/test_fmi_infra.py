@@ -344,16 +344,22 @@ def test_python_level_contract(tmp_path):
     assert toy.get_integer([vr["n_sub"]]) == [1]
 
 
-def test_bundled_cosim_is_used_in_a_fresh_process(toy_fmu):
+def test_bundled_cosim_is_private_in_a_fresh_process(toy_fmu):
+    """The FMU runs its own copy of cosim under a private name: the host's sys.modules never
+    gets a 'cosim' (issue 10), and the FMU's modules come from its extraction folder."""
     # os._exit: pythonfmu 0.7.0 can corrupt the heap at interpreter teardown (about every other
     # fresh process here); this test is about which cosim the FMU imports, not about the exit
     code = ("import os, sys; from fmpy import simulate_fmu; "
-            f"simulate_fmu({str(toy_fmu)!r}, stop_time=0.01); "
-            "print(sys.modules['cosim'].__file__, flush=True); os._exit(0)")
+            f"r = simulate_fmu({str(toy_fmu)!r}, stop_time=0.01); "
+            "print('cosim' in sys.modules, len(r), flush=True); os._exit(0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=60, cwd="/")
     assert out.returncode == 0, out.stderr
-    assert "/resources/cosim/__init__.py" in out.stdout
+    assert out.stdout.split()[0] == "False", out.stdout
+    with zipfile.ZipFile(toy_fmu) as zf:
+        names = zf.namelist()
+    assert not any(n.startswith("resources/cosim/") or n.startswith("resources/pythonfmu/") for n in names)
+    assert any(n.endswith("/cosim/fmi/slave.py") and n.startswith("resources/_railcosim_") for n in names)
 
 
 def test_build_errors(tmp_path, monkeypatch):
