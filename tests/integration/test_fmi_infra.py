@@ -408,8 +408,12 @@ def test_ssp_is_read_by_fmpy_and_by_us(ssp):
                                   ("rear", "resources/ToyMassSpringDamper.fmu")]
     assert ours["bindings"]["rear"] == {"m": 2.0, "n_sub": 2}
     assert ours["default_experiment"] == {"start_time": 0.0, "stop_time": 1.0, "step_size": 1e-3}
-    assert zipfile.ZipFile(ssp).namelist() == ["SystemStructure.ssd",
+    assert zipfile.ZipFile(ssp).namelist() == ["SystemStructure.ssd", "resources/Toys.ssv",
                                                "resources/ToyMassSpringDamper.fmu"]
+    # the same bindings, qualified, for FMPy's simulate_ssp(parameter_set=...)
+    from fmpy.ssp.ssd import read_ssv
+    qualified = {p.name: p.value for p in read_ssv(str(ssp), resource="resources/Toys.ssv").parameters}
+    assert qualified == {"front.x0": "0.01", "front.k": "400.0", "rear.m": "2.0", "rear.n_sub": "2"}
 
 
 def test_ssp_runs_in_libcosim(ssp, md):
