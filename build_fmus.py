@@ -6,6 +6,8 @@ FMUs (fixed names, scripts look for them): CarBody, TrailerBogie, PowerBogie,
 KalkerContact, FlangeContact, SaturatedContact, TrackIrregularity. Systems:
 MetroVehicle.ssp (car body, 2 trailer bogies, 4 contacts, track) and PowerBogie.ssp
 (power bogie, 2 contacts, fixed car body), with ParameterBindings from the parameter sets.
+Each vehicle also as one FMU: vehicles/MetroVehicle.fmu, vehicles/PowerBogie.fmu (FMPy's
+container FMU around the component FMUs and their connections).
 """
 from __future__ import annotations
 
@@ -34,7 +36,7 @@ def main(argv=None) -> int:
     try:
         from cosim.errors import CosimError
         from cosim.fmi.build import build_fmu
-        from cosim.build_systems import write_systems
+        from cosim.build_systems import write_systems, write_vehicle_fmus
     except ImportError as exc:
         print(f"error: {exc}; install the project first: pip install .", file=sys.stderr)
         return 2
@@ -52,6 +54,8 @@ def main(argv=None) -> int:
         if not args.only:
             for ssp in write_systems(out, args.contact):
                 print(f"wrote {ssp}")
+            for fmu in write_vehicle_fmus(out, args.contact):
+                print(f"wrote {fmu}")
     except CosimError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

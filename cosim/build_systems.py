@@ -85,6 +85,56 @@ def write_system(path: Path, fmu_dir: Path, vehicle: str = "metro", contact: str
                      {"start_time": 0.0, "stop_time": stop, "step_size": step})
 
 
+def _exposed(topo, fmu_dir: Path) -> list[tuple[str, str, str]]:
+    """What a vehicle FMU shows: every parameter as ``instance.parameter``; the outputs of the
+    bodies and the track under the results' names (``carbody.y``, ``wheelset3.y``, ``bogie2.psi``),
+    the contact forces as ``contact<k>.contact.F*``. The contacts' linearisation ports stay inside."""
+    from fmpy import read_model_description
+    from cosim.runner import canonical
+    exposed, names = [], set()
+    for inst, fmu in topo.components.items():
+        md = read_model_description(str(Path(fmu_dir) / f"{fmu}.fmu"))
+        for v in md.modelVariables:
+            if v.causality == "parameter":
+                name = f"{inst}.{v.name}"
+            elif v.causality != "output":
+                continue
+            elif inst.startswith("contact"):
+                if v.name not in ("contact.Fy", "contact.Fz", "contact.Mx", "contact.Mz"):
+                    continue
+                name = f"{inst}.{v.name}"
+            else:
+                name = canonical(f"{inst}.{v.name}") or f"{inst}.{v.name}"
+                if name in names:
+                    name = f"{inst}.{v.name}"
+            if name not in names:
+                names.add(name)
+                exposed.append((name, inst, v.name))
+    return exposed
+
+
+def write_vehicle_fmu(path: Path, fmu_dir: Path, vehicle: str = "metro", contact: str = "kalker",
+                      step: float = 1e-3) -> Path:
+    """One vehicle as one FMU (FMPy's container FMU holding the component FMUs and their
+    connections), with the SSP's parameter bindings as start values; see
+    :mod:`cosim.fmi.container`."""
+    from cosim.fmi.container import write_container
+    if vehicle == "metro":
+        topo, bindings = metro_topology(contact), metro_bindings(contact)
+    else:
+        topo, bindings = power_bogie_topology(contact), power_bogie_bindings(contact)
+    comps = [(inst, Path(fmu_dir) / f"{fmu}.fmu") for inst, fmu in topo.components.items()]
+    return write_container(path, topo.name, comps, topo.connections, _exposed(topo, fmu_dir),
+                           bindings, step, f"rail-cosim {topo.name} as one FMU ({contact} contact)")
+
+
+def write_vehicle_fmus(out: Path, contact: str = "kalker") -> list[Path]:
+    """``out/vehicles/MetroVehicle.fmu`` and ``out/vehicles/PowerBogie.fmu`` (FMUs must be in ``out``)."""
+    out = Path(out)
+    return [write_vehicle_fmu(out / "vehicles" / "MetroVehicle.fmu", out, "metro", contact),
+            write_vehicle_fmu(out / "vehicles" / "PowerBogie.fmu", out, "power-bogie", contact)]
+
+
 def write_systems(out: Path, contact: str = "kalker") -> list[Path]:
     """Write MetroVehicle.ssp and PowerBogie.ssp into ``out`` (FMUs must be there)."""
     out = Path(out)

@@ -219,8 +219,8 @@ class ArraySlave(Fmi2Slave):
             if idx is None:
                 idx = _remember(self._fmi_get_real_cache, key, self._fmi_resolve(vrs, "Real", None))
             self._fmi_last_get_real = (list(vrs), idx)
-        if self._fmi_dirty and self.initialized:
-            self._fmi_refresh()
+        if self._fmi_dirty:
+            self._fmi_refresh() if self.initialized else self._fmi_preview()
         return self.values[idx].tolist()
 
     def set_real(self, vrs: list[int], values: list[float]) -> None:
@@ -280,6 +280,25 @@ class ArraySlave(Fmi2Slave):
             phase = "after initialisation" if self.initialized else "before initialisation"
             raise SlaveError(f"{self.instance_name}: variables {bad} cannot be set {phase}")
         return idx, any(p.causality == "parameter" for p in ports)
+
+    def _fmi_preview(self) -> None:
+        """Outputs in initialisation mode, as FMI 2.0 allows a master to read them there.
+
+        A master that exchanges values only in initialisation mode (FMPy's container FMU copies
+        its connections once, before fmi2ExitInitializationMode) would otherwise start from the
+        start values, one step behind a master that reads after it. The model is set up
+        provisionally from the current parameters; exit_initialization_mode sets it up again
+        from the final ones. Parameters out of range, or a failing setup, leave the start
+        values (the error is raised, and logged, at exit_initialization_mode).
+        """
+        self._fmi_dirty = False
+        if any(not lo <= self.get(name) <= hi for name, (lo, hi, _) in self.PARAM_RANGES.items()):
+            return
+        try:
+            self.setup()
+            self.compute_outputs()
+        except Exception:
+            return
 
     def _fmi_refresh(self) -> None:
         # Cleared first so that a get_real inside compute_outputs does not recurse.
