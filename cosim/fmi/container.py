@@ -57,6 +57,28 @@ def _typed(variable):
     return v
 
 
+def _shift_value_references(fmu: Path) -> None:
+    """Value reference k + 1 for the k-th variable, as the container binary serves them.
+
+    The binary answers value reference 0 with the time and variable k of its configuration
+    with k + 1, while ``create_container_fmu`` numbers the model variables from 0 (so a host
+    reading ``carbody.y`` would get the variable before it). A leading time variable would fix
+    the numbering too, but its causality "independent" crashes libcosim when it loads the FMU.
+    """
+    import zipfile
+    from lxml import etree
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {i.filename: zf.read(i.filename) for i in zf.infolist()}
+    root = etree.fromstring(entries["modelDescription.xml"])
+    for sv in root.iterfind("ModelVariables/ScalarVariable"):
+        sv.set("valueReference", str(int(sv.get("valueReference")) + 1))
+    entries["modelDescription.xml"] = etree.tostring(root, xml_declaration=True, encoding="UTF-8",
+                                                     pretty_print=True)
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+
+
 def write_container(path: str | os.PathLike, name: str,
                     components: Sequence[tuple[str, str | os.PathLike]],
                     connections: Sequence[Sequence[str]],
@@ -89,7 +111,7 @@ def write_container(path: str | os.PathLike, name: str,
     from fmpy.container_fmu.cli import create_container_fmu
     from fmpy.container_fmu.config import Component, Connection
     from fmpy.model_description import (CoSimulation, DefaultExperiment, ModelDescription,
-                                        ModelVariable, Unit, BaseUnit, Unknown)
+                                        Unknown)
 
     starts = starts or {}
     comps, variables, units = {}, {}, {}
@@ -110,22 +132,14 @@ def write_container(path: str | os.PathLike, name: str,
     md.coSimulation = CoSimulation(modelIdentifier="container_fmu", fixedInternalStepSize=step,
                                    canHandleVariableCommunicationStepSize=True)
     md.defaultExperiment = DefaultExperiment(startTime="0.0", stepSize=repr(step))
-    # The container binary serves value reference 0 as the time and variable k of its
-    # configuration as value reference k + 1; create_container_fmu numbers the model variables
-    # from 0. A leading independent "time" variable makes the two agree.
-    time = ModelVariable(name="time", valueReference=0, type="Real", causality="independent",
-                         variability="continuous", description="simulation time")
-    time.unit = "s"
-    md.modelVariables.append(time)
     mappings = {}
-    for vr, (exposed_name, inst, var) in enumerate(exposed, start=1):
+    for vr, (exposed_name, inst, var) in enumerate(exposed):
         source = lookup(inst, var)
         v = _container_variable(exposed_name, source, vr, starts.get(inst, {}).get(var),
                                 f"{inst}.{var}: {source.description or ''}".strip(": "))
         md.modelVariables.append(v)
         mappings[v] = [(comps[inst], source)]
     used = {v.unit for v in md.modelVariables if v.unit}
-    units.setdefault("s", Unit(name="s", baseUnit=BaseUnit(s=1)))
     md.unitDefinitions = [units[u] for u in sorted(used) if u in units]
     outputs = [v for v in md.modelVariables if v.causality == "output"]
     md.outputs = [Unknown(variable=v, dependencies=[]) for v in outputs]
@@ -143,6 +157,7 @@ def write_container(path: str | os.PathLike, name: str,
         work.mkdir()
         target = Path(tmp) / "out.fmu"
         create_container_fmu(config, work, target)
+        _shift_value_references(target)
         shutil.move(str(target), path)
     os.chmod(path, 0o644)
     return path
