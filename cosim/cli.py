@@ -483,6 +483,10 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _exit_on_signal(signum, frame):
+    raise SystemExit(128 + signum)
+
+
 def entry() -> None:
     """Console entry point: run, flush, and leave without interpreter teardown.
 
@@ -490,6 +494,10 @@ def entry() -> None:
     during its teardown, after all output; ``os._exit`` keeps the exit status honest.
     """
     import os
+    import signal
+    # A terminated run unwinds like an interrupted one (finally blocks free the FMUs and
+    # remove their extractions), instead of dying with its folders left in TMPDIR.
+    signal.signal(signal.SIGTERM, _exit_on_signal)
     rc = main()
     sys.stdout.flush()
     sys.stderr.flush()
