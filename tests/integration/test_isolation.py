@@ -64,12 +64,17 @@ def host_python(tmp_path_factory) -> Path:
     return py
 
 
-def _run(python, dist, *scenarios, env_extra=None, cwd=None):
-    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
-    env.update(env_extra or {})
-    out = subprocess.run([str(python), str(HOST_SCRIPT), str(dist), *scenarios], capture_output=True,
-                         text=True, timeout=600, env=env, cwd=cwd or "/")
-    assert out.returncode == 0, out.stderr[-3000:]
+def _run(python, dist, *scenarios, env_extra=None):
+    """Run scenarios in a fresh process with a private TMPDIR, which must be empty afterwards
+    (FMPy, libcosim and our master each remove their extractions)."""
+    import tempfile
+    with tempfile.TemporaryDirectory(prefix="cosim-host-tmp-") as tmp:
+        env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
+        env.update(env_extra or {}, TMPDIR=tmp)
+        out = subprocess.run([str(python), str(HOST_SCRIPT), str(dist), *scenarios],
+                             capture_output=True, text=True, timeout=600, env=env, cwd="/")
+        assert out.returncode == 0, out.stderr[-3000:]
+        assert os.listdir(tmp) == []
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
