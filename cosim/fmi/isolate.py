@@ -25,9 +25,11 @@ any bundle gets it):
   module name private to that folder (``_railcosim_<hash>_<folder hash>``), and returns an
   instance of the real slave class from there. Instances that share an extraction folder share
   the modules; when the last of them is gone the modules leave ``sys.modules`` again.
-- The bootstrap takes the resources folder back off ``sys.path`` (pythonfmu put it there), holds
-  pythonfmu 0.7.0's module-dict reference once (see :func:`cosim.fmi.slave.pythonfmu_guard`) and
-  (de)serialises FMU states for the class, as pythonfmu's C layer asks the class to.
+- The bootstrap takes the resources folder back off ``sys.path`` (pythonfmu put it there), takes
+  references to its own module dict once (pythonfmu 0.7.0's ``findClass`` drops a borrowed
+  reference to the dict of the module it imports at every instantiation, which would free the
+  dict after a few instances and crash; the slave sources no longer need to guard themselves)
+  and (de)serialises FMU states for the class, as pythonfmu's C layer asks the class to.
 
 Why not a rename of ``cosim`` to a per-build name alone: the same FMU loaded twice (FMPy's
 ``simulate_fmu`` twice, libcosim's two executions) has the same build hash, and the second

@@ -448,6 +448,10 @@ def _start(port: Port) -> float | int:
 def pythonfmu_guard(n: int = 100_000) -> None:
     """Keep the calling slave module's dict alive for ``n`` instantiations (pythonfmu 0.7.0 bug).
 
+    No longer needed in slave sources built with :func:`cosim.fmi.build.build_fmu`: the
+    generated bootstrap that pythonfmu imports guards its own dict (:mod:`cosim.fmi.isolate`).
+    Kept so that sources which still call it build unchanged.
+
     pythonfmu 0.7.0's ``findClass`` calls ``Py_DECREF`` on the borrowed result of
     ``PyModule_GetDict`` once per instantiation. The references taken here are never released,
     so neither many instances in one process nor interpreter shutdown free the dict early.
