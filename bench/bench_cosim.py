@@ -204,10 +204,9 @@ def run_libcosim(ssp: Path, stop: float, h: float) -> dict:
 
 # ---- the FMUs' Python code alone ----------------------------------------------------------------
 def _slave_class(fmu_path: Path, unzip: str):
-    """The pythonfmu slave class inside an FMU (the module its resources/slavemodule.txt names)."""
+    """The pythonfmu slave class inside an FMU (the module its resources/slavemodule.txt names):
+    our FMUs' bootstrap class, whose instances are the real slaves (cosim/fmi/isolate.py)."""
     import importlib
-
-    from pythonfmu import Fmi2Slave
 
     resources = Path(unzip) / "resources"
     modname = (resources / "slavemodule.txt").read_text().strip()
@@ -219,7 +218,7 @@ def _slave_class(fmu_path: Path, unzip: str):
         finally:
             sys.path.remove(str(resources))
     for obj in vars(module).values():
-        if isinstance(obj, type) and issubclass(obj, Fmi2Slave) and obj.__module__ == modname:
+        if isinstance(obj, type) and obj.__module__ == modname and obj.__name__ != "Fmi2Slave":
             return obj, resources
     raise RuntimeError(f"{fmu_path}: no Fmi2Slave subclass in {modname}")
 
