@@ -1,33 +1,36 @@
 """Command line: ``python -m cosim`` / ``rail-cosim``.
 
 The only module that parses arguments or prints; everything below returns values or raises.
+
+Two central places keep every command clean (a new subcommand gets both by using them):
+
+* :func:`_opt` declares an option with its allowed range; :func:`_validate` checks every
+  declared option of the command (finite, in range, step count, ``--out`` writable) before
+  the command's function runs.
+* :func:`main` maps every outcome onto one line on stderr and an exit status
+  (:data:`EXIT`); :func:`entry` then leaves through ``os._exit``. SIGINT and SIGTERM stop a
+  co-simulation at its next step boundary (see :func:`cosim.master.execution.interruptible`).
 """
 from __future__ import annotations
 
 import argparse
-import json
 import math
+import os
+import re
 import sys
 from pathlib import Path
 
 from cosim import params as _params
-from cosim.errors import CosimError
+from cosim.errors import CosimError, SimulationError
+from cosim.results import check_writable_folder, dumps as _dump
 
 VEHICLES = list(_params.VEHICLES)
 
-
-def _json_safe(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {k: _json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_safe(v) for v in obj]
-    return obj
-
-
-def _dump(obj) -> str:
-    return json.dumps(_json_safe(obj), indent=2)
+#: exit statuses (documented in the README)
+EXIT = {"ok": 0, "failed_cases": 1, "bad_input": 2, "simulation_failed": 3, "unexpected": 4,
+        "interrupted": 130, "broken_pipe": 141}
+#: entries of a comma-separated list option (--values, --speeds), at most
+MAX_LIST = 200
 
 
 def _load(args):
@@ -83,9 +86,15 @@ def _parse_values(text: str) -> list[float]:
     out = []
     for item in text.split(","):
         try:
-            out.append(float(item))
+            v = float(item)
         except ValueError:
-            raise _params.ParameterError("--values", "values", item, "comma-separated numbers, e.g. 1e5,2e5") from None
+            v = math.nan
+        if not math.isfinite(v):
+            raise CosimError(f"--values {item!r} is invalid; allowed: comma-separated finite numbers, e.g. "
+                             "1e5,2e5 (a first negative value as --values=-1,2)")
+        out.append(v)
+    if len(out) > MAX_LIST:
+        raise CosimError(f"--values has {len(out)} entries; allowed: at most {MAX_LIST}")
     return out
 
 
@@ -117,7 +126,8 @@ def cmd_summary(args) -> int:
                          f"{vehicle}: least damped modes", critical_kmh=rep["critical_speed_kmh"])
         rep["root_locus_png"] = str(png)
         reports[vehicle] = rep
-    (out / "summary.json").write_text(_dump(reports))
+    from cosim.results import write_json
+    write_json(out / "summary.json", reports)
     if args.json:
         print(_dump(reports))
     else:
@@ -145,15 +155,17 @@ def cmd_paper(args) -> int:
 
 
 def _run_options(args):
-    from cosim.runner import RunOptions
-    return RunOptions(ssp=Path(args.system), speed_kmh=args.speed, stop=args.stop, step=args.step,
-                      algorithm=args.algorithm, contact=args.contact, track_class=args.track_class,
-                      seed=args.seed, out=Path(args.out), offset=args.offset)
+    from cosim.runner import RunOptions, validate
+    o = RunOptions(ssp=Path(args.system), speed_kmh=args.speed, stop=args.stop, step=args.step,
+                   algorithm=args.algorithm, contact=args.contact, track_class=args.track_class,
+                   seed=args.seed, out=Path(args.out), offset=args.offset, output_interval=args.output_interval)
+    validate(o)
+    return o
 
 
 def _steps_bar(o):
-    bar = _progress(int(round(o.stop / o.step)), f"co-simulation {o.speed_kmh:g} km/h")
-    return bar
+    total = int(round(o.stop / o.step)) if o.stop is not None else None
+    return _progress(total, f"co-simulation {o.speed_kmh:g} km/h")
 
 
 def cmd_run(args) -> int:
@@ -161,13 +173,13 @@ def cmd_run(args) -> int:
     o = _run_options(args)
     bar = _steps_bar(o)
     try:
-        table, summary = run(o, progress=bar.update)
+        table, summary = run(o, progress=bar.update, keep=False)
     finally:
         bar.close()
     if args.json:
         print(_dump(summary))
     else:
-        print(f"{summary['steps']} steps of {o.step:g} s with {o.algorithm}; results in {o.out}/results.csv, "
+        print(f"{summary['steps']} steps of {o.step:g} s with {o.algorithm}; results in {summary['results_csv']}, "
               f"plot {summary.get('plot')}")
     return 0
 
@@ -184,8 +196,11 @@ def cmd_compare(args) -> int:
         print(_dump(res))
     else:
         for name, e in res["nrmse"].items():
-            print(f"  {name:<18s} NRMSE {100 * e:7.3f} %")
-        print(f"max NRMSE {100 * res['max_nrmse']:.3f} %; overlay {res.get('overlay_png')}")
+            print(f"  {name:<18s} NRMSE " + (f"{100 * e:7.3f} %" if e is not None else "  none (reference at rest)"))
+        for note in res.get("notes", []):
+            print(f"  note: {note}")
+        mx = res["max_nrmse"]
+        print(f"max NRMSE {f'{100 * mx:.3f} %' if mx is not None else 'none'}; overlay {res.get('overlay_png')}")
     return 0
 
 
@@ -224,6 +239,8 @@ def _parse_speeds(text: str) -> list[float]:
         if v is None or not 0 < v <= 1000:
             raise _params.ParameterError("--speeds", "speeds", item, "comma-separated speeds, 0 < v <= 1000 km/h")
         out.append(v)
+    if len(out) > MAX_LIST:
+        raise CosimError(f"--speeds has {len(out)} entries; allowed: at most {MAX_LIST}")
     return out
 
 
@@ -297,7 +314,8 @@ def cmd_stability_map(args) -> int:
                     _params.parse_overrides(args.set), log=args.log, workers=args.workers, scheduler=args.scheduler)
     out = Path(args.out)
     res["png"] = str(plot_map(res, out / "stability_map.png"))
-    (out / "stability_map.json").write_text(_dump(res))
+    from cosim.results import write_json
+    write_json(out / "stability_map.json", res)
     if args.json:
         print(_dump(res))
     else:
@@ -338,10 +356,71 @@ def cmd_track_psd(args) -> int:
     return 0
 
 
+# ---- options with their allowed ranges, validated in one place ------------------------------
+def _opt(p, *flags, lo=None, hi=None, lo_open=True, unit="", **kw):
+    """``p.add_argument(*flags, **kw)`` and record the option's range for :func:`_validate`.
+
+    The value (if given) must be finite and ``lo < v <= hi`` (``lo <= v`` with
+    ``lo_open=False``); the message names the first flag and the range with its unit.
+    """
+    action = p.add_argument(*flags, **kw)
+    limits = dict(p.get_default("_limits") or {})
+    limits[action.dest] = (flags[0], lo, hi, lo_open, unit)
+    p.set_defaults(_limits=limits)
+    return action
+
+
+def _range_text(lo, hi, lo_open, unit) -> str:
+    if hi is None and lo is not None:
+        return f"a finite value {'>' if lo_open else '>='} {lo:g}" + (f" {unit}" if unit else "")
+    parts = []
+    if lo is not None:
+        parts.append(f"{lo:g} {'<' if lo_open else '<='}")
+    parts.append("value")
+    if hi is not None:
+        parts.append(f"<= {hi:g}")
+    return " ".join(parts) + (f" {unit}" if unit else "")
+
+
+def _validate(args) -> None:
+    """Every declared option of the command, before any work (CosimError naming the option)."""
+    for dest, (flag, lo, hi, lo_open, unit) in (getattr(args, "_limits", None) or {}).items():
+        v = getattr(args, dest, None)
+        if v is None:
+            continue
+        ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
+        if not ok:
+            raise CosimError(f"{flag} {v!r} is invalid; allowed: {_range_text(lo, hi, lo_open, unit)}")
+    vmin, vmax = getattr(args, "vmin", None), getattr(args, "vmax", None)
+    if vmin is not None and vmax is not None and not vmin < vmax:
+        raise CosimError(f"--vmin {vmin:g} must be below --vmax {vmax:g} km/h")
+    if getattr(args, "stop", None) is not None and getattr(args, "step", None) is not None:
+        from cosim.runner import check_steps
+        check_steps(args.stop, args.step)
+    if getattr(args, "out", None) is not None:
+        check_writable_folder(args.out, "--out")
+    if getattr(args, "plot", None):
+        check_writable_folder(Path(args.plot).parent, "--plot")
+    if getattr(args, "params", None):
+        _params.check_file(args.params, "--params")
+
+
 def _dask_opts(p):
     p.add_argument("--scheduler", help="address of a running Dask scheduler (tcp://host:8786), or 'serial' "
                                        "for this process; default: a LocalCluster on this machine")
     p.add_argument("--workers", type=int, default=None, help="worker processes of the LocalCluster (default: cores)")
+
+
+def _track_opts(p, default_class=None, default_seed=None):
+    _opt(p, "--track-class", type=int, default=default_class, lo=1, hi=8, lo_open=False,
+         help="FRA track class 1..6, 6 the best" + (f" (default {default_class})" if default_class else "")
+              + "; 7/8 German low/high disturbance")
+    _opt(p, "--seed", type=int, default=default_seed, lo=0, hi=2**31 - 1, lo_open=False,
+         help="track realisation" + (f" (default {default_seed})" if default_seed is not None else " seed"))
+
+
+def _step_opt(p):
+    _opt(p, "--step", type=float, default=1e-3, lo=0, hi=0.1, unit="s", help="macro step, s (default 0.001)")
 
 
 def _ride_opts(p, default_out):
@@ -349,30 +428,38 @@ def _ride_opts(p, default_out):
     p.add_argument("--system", help="SSP of the vehicle (default: dist/MetroVehicle.ssp for --engine cosim, "
                                     "the built-in parameter set for --engine monolithic)")
     p.add_argument("--speeds", default="15,50,90", help="km/h, comma-separated (default 15,50,90)")
-    p.add_argument("--track-class", type=int, default=5,
-                   help="FRA track class 1..6, 6 the best (default 5); 7/8 German low/high disturbance")
-    p.add_argument("--seed", type=int, default=1, help="track realisation (default 1)")
+    _track_opts(p, 5, 1)
     p.add_argument("--engine", choices=["cosim", "monolithic"], default="cosim",
                    help="co-simulation of the SSP (default) or the monolithic linear model")
-    p.add_argument("--stop", type=float, default=10.0, help="simulated time per run, s (default 10)")
-    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    _opt(p, "--stop", type=float, default=10.0, lo=0, hi=3600, unit="s", help="simulated time per run, s (default 10)")
+    _step_opt(p)
     p.add_argument("--out", default=default_out)
     p.add_argument("--json", action="store_true")
     _dask_opts(p)
 
 
-def _cosim_opts(p):
+def _cosim_opts(p, default_out):
     p.add_argument("system", help="SSP file (.ssp, .ssd or folder), e.g. dist/MetroVehicle.ssp")
-    p.add_argument("--speed", type=float, default=90.0, help="running speed, km/h (default 90)")
-    p.add_argument("--stop", type=float, default=10.0, help="simulated time, s (default 10)")
-    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    _opt(p, "--speed", type=float, default=90.0, lo=0, hi=1000, unit="km/h", help="running speed, km/h (default 90)")
+    _opt(p, "--stop", type=float, default=None, lo=0, unit="s",
+         help="stop time, s (default: the SSP's DefaultExperiment, else 10)")
+    _step_opt(p)
+    _opt(p, "--output-interval", type=float, lo=0, hi=100, unit="s",
+         help="interval of the result rows, s (a multiple of --step; default: the step, at least 1 ms)")
     p.add_argument("--algorithm", default="jacobi", help="jacobi, gauss-seidel or adaptive (default jacobi)")
     p.add_argument("--contact", help="kalker, flange, saturated or a path to a contact FMU")
-    p.add_argument("--track-class", type=int, help="FRA track class 1..6 (6 is the best); 7/8 German low/high")
-    p.add_argument("--seed", type=int, help="track realisation seed")
-    p.add_argument("--offset", type=float, help="initial lateral offset of wheelset 1, m (e.g. 0.002)")
-    p.add_argument("--out", default="out/run", help="output folder (default out/run)")
+    _track_opts(p)
+    _opt(p, "--offset", type=float, lo=-0.05, hi=0.05, lo_open=False, unit="m",
+         help="initial lateral offset of wheelset 1, m (e.g. 0.002)")
+    p.add_argument("--out", default=default_out, help=f"output folder (default {default_out})")
     p.add_argument("--json", action="store_true")
+
+
+def _speed_range(p, vmin, vmax):
+    _opt(p, "--vmin", type=float, default=vmin, lo=0, hi=1000, unit="km/h",
+         help="lowest speed searched, km/h" + (f" (default {vmin:g})" if vmin else ""))
+    _opt(p, "--vmax", type=float, default=vmax, lo=0, hi=1000, unit="km/h",
+         help="highest speed searched, km/h" + (f" (default {vmax:g})" if vmax else ""))
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -394,44 +481,44 @@ def build_parser() -> argparse.ArgumentParser:
     vehicle_opts(p)
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE", help="write a root-locus PNG")
-    p.add_argument("--vmin", type=float, help="lowest speed searched, km/h")
-    p.add_argument("--vmax", type=float, help="highest speed searched, km/h")
+    _speed_range(p, None, None)
     p.set_defaults(func=cmd_stability)
 
     p = sub.add_parser("sweep", help="critical speed over the values of one parameter")
     vehicle_opts(p)
     p.add_argument("--param", required=True)
-    p.add_argument("--values", required=True, help="comma-separated values in the parameter's SI unit")
+    p.add_argument("--values", required=True, help="comma-separated values in the parameter's SI unit "
+                                                   "(a first negative value as --values=-1,2)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE")
     _dask_opts(p)
     p.set_defaults(func=cmd_sweep)
 
     p = sub.add_parser("run", help="co-simulate an SSP system with the FMPy master")
-    _cosim_opts(p)
+    _cosim_opts(p, "out/run")
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("compare", help="co-simulation against the monolithic linear model (NRMSE)")
-    _cosim_opts(p)
+    _cosim_opts(p, "out/compare")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("cosim-critical", help="linear critical speed from co-simulated decay runs alone (no eigenvalues)")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
-    p.add_argument("--vmin", type=float, default=10.0, help="lowest speed searched, km/h (default 10)")
-    p.add_argument("--vmax", type=float, default=400.0, help="highest speed searched, km/h (default 400)")
-    p.add_argument("--tol", type=float, default=0.02, help="relative accuracy of the critical speed (default 0.02)")
-    p.add_argument("--grid", type=int, help="bracketing speeds (default: geometric, ratio <= 1.5)")
-    p.add_argument("--offset", type=float, default=0.002, help="initial lateral offset of wheelset 1, m (default 0.002)")
-    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    _speed_range(p, 10.0, 400.0)
+    _opt(p, "--tol", type=float, default=0.02, lo=0, hi=0.5, help="relative accuracy of the critical speed (default 0.02)")
+    _opt(p, "--grid", type=int, lo=2, hi=100, lo_open=False, help="bracketing speeds (default: geometric, ratio <= 1.5)")
+    _opt(p, "--offset", type=float, default=0.002, lo=-0.05, hi=0.05, lo_open=False, unit="m",
+         help="initial lateral offset of wheelset 1, m (default 0.002)")
+    _step_opt(p)
     p.add_argument("--algorithm", default="jacobi", help="jacobi, gauss-seidel or adaptive (default jacobi)")
     p.add_argument("--contact", help="kalker, flange, saturated or a path to a contact FMU")
-    p.add_argument("--max-runs", type=int, default=24, help="co-simulation budget (default 24)")
+    _opt(p, "--max-runs", type=int, default=24, lo=1, hi=1000, lo_open=False, help="co-simulation budget (default 24)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_cosim_critical)
 
     p = sub.add_parser("paper-figures", help="seed 000 Figs. 3-8, Table II and the claims table")
     p.add_argument("--out", default="out/seed000")
-    p.add_argument("--n", type=int, default=20, help="values per swept parameter")
+    _opt(p, "--n", type=int, default=20, lo=2, hi=200, lo_open=False, help="values per swept parameter")
     p.add_argument("--json", action="store_true")
     _dask_opts(p)
     p.set_defaults(func=cmd_paper)
@@ -460,48 +547,130 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("nonlinear-critical", help="nonlinear critical speed and bifurcation diagram by co-simulation")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
     p.add_argument("--contact", default="flange", help="flange (default), saturated or a path to a contact FMU")
-    p.add_argument("--vmin", type=float, default=100.0, help="lowest speed, km/h (default 100)")
-    p.add_argument("--vmax", type=float, default=350.0, help="highest speed, km/h (default 350)")
-    p.add_argument("--grid", type=int, default=8, help="speeds of the bracketing grid (default 8)")
-    p.add_argument("--tol", type=float, default=2.0, help="final bracket width, km/h (default 2)")
-    p.add_argument("--offset", type=float, help="large initial offset of wheelset 1, m (default flange clearance + 1 mm)")
-    p.add_argument("--small-offset", type=float, default=5e-4, help="small initial offset, m (default 0.0005; 0 skips)")
-    p.add_argument("--stop", type=float, help="run length, s (default: two windows of 3 periods of the linear "
-                                              "critical mode + 2 s, at least 6; doubled while inconclusive)")
-    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    _speed_range(p, 100.0, 350.0)
+    _opt(p, "--grid", type=int, default=8, lo=2, hi=100, lo_open=False, help="speeds of the bracketing grid (default 8)")
+    _opt(p, "--tol", type=float, default=2.0, lo=0, hi=100, unit="km/h", help="final bracket width, km/h (default 2)")
+    _opt(p, "--offset", type=float, lo=-0.05, hi=0.05, lo_open=False, unit="m",
+         help="large initial offset of wheelset 1, m (default flange clearance + 1 mm)")
+    _opt(p, "--small-offset", type=float, default=5e-4, lo=-0.05, hi=0.05, lo_open=False, unit="m",
+         help="small initial offset, m (default 0.0005; 0 skips)")
+    _opt(p, "--stop", type=float, lo=0, hi=3600, unit="s",
+         help="run length, s (default: two windows of 3 periods of the linear "
+              "critical mode + 2 s, at least 6; doubled while inconclusive)")
+    _step_opt(p)
     p.add_argument("--out", default="out/nonlinear")
     p.add_argument("--json", action="store_true")
     _dask_opts(p)
     p.set_defaults(func=cmd_nonlinear)
 
     p = sub.add_parser("track-psd", help="generated track irregularity vs its target PSD (octave bands, PNG)")
-    p.add_argument("--track-class", type=int, default=5, help="FRA class 1..6 (default 5); 7/8 German low/high")
-    p.add_argument("--seed", type=int, default=1)
+    _track_opts(p, 5, 1)
     p.add_argument("--out", default="out/track")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_track_psd)
     return ap
 
 
+# ---- the exit path -----------------------------------------------------------------------------
+_NEGATIVE = re.compile(r"^-(\d|\.\d)")
+
+
+def _join_negative_values(argv: list[str]) -> list[str]:
+    """``--values -1,2`` -> ``--values=-1,2``: a value that starts with a minus and a digit is
+    not an option (argparse would read ``-1,2`` as one); no option of ours starts that way."""
+    out: list[str] = []
+    for tok in argv:
+        if _NEGATIVE.match(tok) and out and out[-1].startswith("--") and "=" not in out[-1]:
+            out[-1] = f"{out[-1]}={tok}"
+        else:
+            out.append(tok)
+    return out
+
+
+def _interrupted_line(exc: BaseException, args) -> str:
+    sig = getattr(exc, "signal_name", "SIGINT")
+    t = getattr(exc, "time", None)
+    where = f"interrupted at t = {t:.6g} s ({sig})" if t is not None else f"interrupted ({sig})"
+    out = getattr(args, "out", None)
+    if out is not None and (Path(out) / "results_partial.csv").exists():
+        where += f"; partial results in {Path(out) / 'results_partial.csv'}"
+    return where
+
+
+def _quiet_stdout() -> None:
+    """stdout's reader went away (``| head``): point it at /dev/null so later flushes are silent."""
+    try:
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):
+        pass
+
+
+def main(argv=None) -> int:
+    """Run one command; return its exit status (:data:`EXIT`). Every failure is one line on stderr."""
+    from cosim.master.execution import interruptible
+    args = None
+    try:
+        with interruptible():
+            argv = _join_negative_values(list(sys.argv[1:] if argv is None else argv))
+            args = build_parser().parse_args(argv)
+            if getattr(args, "set", None) is None and hasattr(args, "set"):
+                args.set = []
+            _validate(args)
+            return args.func(args)
+    except SystemExit as exc:          # argparse: usage and message already on stderr
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT["bad_input"])
+    except KeyboardInterrupt as exc:   # Interrupted (a run stopped at a step boundary) or a plain Ctrl-C
+        _err(_interrupted_line(exc, args))
+        return EXIT["interrupted"]
+    except BrokenPipeError:
+        _quiet_stdout()
+        return EXIT["broken_pipe"]
+    except SimulationError as exc:
+        _err(f"error: {exc}" + _partial_note(args))
+        return EXIT["simulation_failed"]
+    except CosimError as exc:
+        _err(f"error: {exc}")
+        return EXIT["bad_input"]
+    except MemoryError:
+        _err("error: out of memory (shorten --stop or raise --output-interval)")
+        return EXIT["unexpected"]
+    except Exception as exc:  # noqa: BLE001 -- anything else: one line, never a traceback
+        _err(f"error: unexpected {type(exc).__name__}: {exc}")
+        return EXIT["unexpected"]
+
+
+def _partial_note(args) -> str:
+    out = getattr(args, "out", None)
+    if out is not None and (Path(out) / "results_partial.csv").exists():
+        return f"; partial results in {Path(out) / 'results_partial.csv'}"
+    return ""
+
+
+def _err(line: str) -> None:
+    try:
+        print(" ".join(str(line).split("\n")), file=sys.stderr)
+    except (OSError, ValueError):
+        pass
+
+
 def entry() -> None:
     """Console entry point: run, flush, and leave without interpreter teardown.
 
     FMUs made with pythonfmu 0.7.0 run inside this interpreter and can corrupt the heap
-    during its teardown, after all output; ``os._exit`` keeps the exit status honest.
+    during its teardown, after all output; ``os._exit`` keeps the exit status honest. Every
+    path, including an error raised while flushing, ends here.
     """
-    import os
-    rc = main()
-    sys.stdout.flush()
-    sys.stderr.flush()
-    os._exit(rc)
-
-
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    if getattr(args, "set", None) is None and hasattr(args, "set"):
-        args.set = []
+    rc = EXIT["unexpected"]
     try:
-        return args.func(args)
-    except CosimError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        rc = main()
+    except BaseException:  # noqa: BLE001 -- main() maps everything; this is the last guard
+        pass
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except BaseException:  # noqa: BLE001 -- e.g. a broken pipe on the final flush
+            if stream is sys.stdout:
+                _quiet_stdout()
+                rc = rc or EXIT["broken_pipe"]
+    os._exit(rc)

@@ -9,7 +9,6 @@ NRMSE(signal) = RMS(co-simulation - monolithic) / RMS(monolithic) over the whole
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -19,8 +18,8 @@ from cosim.errors import ConfigurationError
 from cosim.master.ssp import read_ssp
 from cosim.reference import build_model
 from cosim.reference.response import simulate
-from cosim.results import Table
-from cosim.runner import RunOptions, run, vehicle_of
+from cosim.results import Table, write_json
+from cosim.runner import RunOptions, run, vehicle_of, with_times
 
 #: the signals of the accuracy requirement (issue 4)
 KEY = {"metro": ["carbody.y", "carbody.y_ddot", "carbody.psi", "bogie1.y", "wheelset1.y"],
@@ -109,7 +108,8 @@ def nrmse(cosim: Table, mono: Table, signals) -> dict:
         if s in cosim and s in mono:
             ref = mono[s][idx]
             rms = np.sqrt(np.mean(ref ** 2))
-            out[s] = float(np.sqrt(np.mean((cosim[s] - ref) ** 2)) / rms) if rms > 0 else float("nan")
+            # a reference at rest has no scale to normalise by: no NRMSE (None), see compare()
+            out[s] = float(np.sqrt(np.mean((cosim[s] - ref) ** 2)) / rms) if rms > 0 else None
     return out
 
 
@@ -117,12 +117,19 @@ def compare(o: RunOptions, signals=None, progress=None) -> dict:
     """Run both, write the overlay plot and tables into ``o.out``; return the JSON summary."""
     desc = read_ssp(o.ssp)
     vehicle = vehicle_of(desc)
+    o = with_times(o, desc)
     table, summary = run(o, progress=progress)
     mono = monolithic(desc, o)
     signals = signals or KEY[vehicle]
     err = nrmse(table, mono, signals)
-    result = {"vehicle": vehicle, "nrmse": err, "max_nrmse": max(err.values()) if err else None,
-              "signals": signals, "run": summary}
+    finite = [e for e in err.values() if e is not None]
+    at_rest = [k for k, e in err.items() if e is None]
+    notes = []
+    if at_rest:
+        notes.append(f"reference signal(s) {', '.join(at_rest)} have zero RMS: the system stayed at rest "
+                     "(no track excitation and no initial offset), so no NRMSE is defined for them")
+    result = {"vehicle": vehicle, "nrmse": err, "max_nrmse": max(finite) if finite else None,
+              "signals": signals, "notes": notes, "run": summary}
     if o.out:
         out = Path(o.out)
         idx = np.searchsorted(mono["time"], table["time"] - 1e-12)
@@ -130,5 +137,5 @@ def compare(o: RunOptions, signals=None, progress=None) -> dict:
         from cosim.studies.plots import time_histories
         result["overlay_png"] = str(time_histories(table, out / "compare.png",
                                                    f"co-simulation vs monolithic, {o.speed_kmh:g} km/h", overlay=mono))
-        (out / "compare.json").write_text(json.dumps(result, indent=2, default=float))
+        write_json(out / "compare.json", result)
     return result

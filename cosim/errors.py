@@ -66,3 +66,24 @@ class SimulationError(CosimError):
 
 class DivergenceError(SimulationError):
     """An output became NaN, infinite or exceeded its bound."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """A run stopped on SIGINT or SIGTERM (at a step boundary when a co-simulation was running).
+
+    A :class:`KeyboardInterrupt` rather than a :class:`CosimError`, so that code catching
+    ``Exception`` (e.g. a study keeping its other cases going) lets it through, as it
+    would a plain Ctrl-C.
+
+    Parameters
+    ----------
+    time : float or None
+        Simulation time of the step boundary where the run stopped, s (None: no run was going).
+    signal_name : str
+        ``SIGINT`` or ``SIGTERM``.
+    """
+
+    def __init__(self, time=None, signal_name="SIGINT"):
+        self.time, self.signal_name = time, signal_name
+        where = f" at t = {time:.6g} s" if time is not None else ""
+        super().__init__(f"interrupted{where} ({signal_name})")

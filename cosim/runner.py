@@ -7,16 +7,27 @@ and ``seed``, that contact instances are called ``contact<k>``, and how the co-s
 """
 from __future__ import annotations
 
-import json
+import math
 import re
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from cosim.errors import ConfigurationError
 from cosim.master import Execution, Observer, load_system, make_algorithm
-from cosim.results import Table
+from cosim.results import CsvSink, Table, check_writable_folder, write_json
+
+#: macro steps of one run, at most (a run at 1 ms for 2.7 h of simulated time)
+MAX_STEPS = 10_000_000
+#: values (rows x columns) written to the CSV files of one run, at most (about 2.7 GB of CSV)
+MAX_OUTPUT_VALUES = 200_000_000
+#: values (rows x columns) a run keeps in memory for its returned table, at most (400 MB)
+MAX_MEMORY_VALUES = 50_000_000
+#: rows of a streamed run kept in memory for its plot
+PLOT_ROWS = 5000
+#: simulated time when neither --stop nor the SSP's DefaultExperiment give one, s
+DEFAULT_STOP_S = 10.0
 
 CONTACT_LAWS = {"kalker": "KalkerContact.fmu", "flange": "FlangeContact.fmu", "saturated": "SaturatedContact.fmu"}
 #: outputs recorded besides the connected ones (accelerations for ride and plots)
@@ -66,7 +77,7 @@ class RunOptions:
 
     ssp: Path
     speed_kmh: float = 90.0
-    stop: float = 10.0
+    stop: float | None = None        # None: the SSP's DefaultExperiment stopTime, else 10 s
     step: float = 1e-3
     algorithm: str = "jacobi"
     contact: str | None = None
@@ -83,24 +94,61 @@ def output_interval(o: RunOptions) -> float:
     return o.output_interval or max(o.step, 1e-3)
 
 
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
 def validate(o: RunOptions) -> None:
-    """Clear errors before any FMU is touched."""
+    """Clear errors naming the option, before any FMU is touched."""
     if not Path(o.ssp).exists():
         raise ConfigurationError(f"{o.ssp}: system file does not exist (build it with `python build_fmus.py`)")
-    checks = [("--speed", o.speed_kmh, 0 < o.speed_kmh <= 1000, "0 < speed <= 1000 km/h"),
-              ("--stop", o.stop, o.stop > 0, "> 0 s"),
-              ("--step", o.step, 0 < o.step <= 0.1, "0 < step <= 0.1 s")]
+    checks = [("--speed", o.speed_kmh, _finite(o.speed_kmh) and 0 < o.speed_kmh <= 1000, "0 < speed <= 1000 km/h"),
+              ("--step", o.step, _finite(o.step) and 0 < o.step <= 0.1, "0 < step <= 0.1 s")]
+    if o.stop is not None:
+        checks.append(("--stop", o.stop, _finite(o.stop) and o.stop > 0, "a finite time > 0 s"))
+    if o.output_interval is not None:
+        checks.append(("--output-interval", o.output_interval,
+                       _finite(o.output_interval) and 0 < o.output_interval <= 100, "0 < interval <= 100 s"))
     if o.track_class is not None:
         checks.append(("--track-class", o.track_class, o.track_class in range(1, 9),
                        "1..6 (FRA; 6 is the best track), 7 German low, 8 German high disturbance"))
     if o.seed is not None:
-        checks.append(("--seed", o.seed, 0 <= o.seed < 2**31, "0 <= seed < 2^31"))
+        checks.append(("--seed", o.seed, isinstance(o.seed, int) and 0 <= o.seed < 2**31, "0 <= seed < 2^31"))
     if o.offset is not None:
-        checks.append(("--offset", o.offset, abs(o.offset) <= 0.05, "|offset| <= 0.05 m"))
+        checks.append(("--offset", o.offset, _finite(o.offset) and abs(o.offset) <= 0.05, "|offset| <= 0.05 m"))
     for opt, value, ok, allowed in checks:
         if not ok:
             raise ConfigurationError(f"{opt} {value!r} is invalid; allowed: {allowed}")
+    if o.stop is not None:
+        check_steps(o.stop, o.step)
     make_algorithm(o.algorithm)
+    if o.out is not None:
+        check_writable_folder(o.out, "--out")
+
+
+def check_steps(duration: float, step: float) -> int:
+    """Macro steps of a run of ``duration`` s at ``step`` s; ConfigurationError above :data:`MAX_STEPS`."""
+    n = duration / step
+    if not n <= MAX_STEPS:
+        raise ConfigurationError(f"--stop {duration:g} s at --step {step:g} s is {n:.3g} macro steps; "
+                                 f"allowed: at most {MAX_STEPS:.0e} steps per run (shorten --stop or raise --step)")
+    return int(round(n))
+
+
+def times(o: RunOptions, desc) -> tuple[float, float]:
+    """(start, stop) of a run, s: the SSP's DefaultExperiment unless ``--stop`` is given."""
+    start = float(desc.start_time or 0.0)
+    stop = o.stop if o.stop is not None else (desc.stop_time if desc.stop_time is not None else start + DEFAULT_STOP_S)
+    if not (_finite(stop) and stop > start):
+        src = "--stop" if o.stop is not None else f"{desc.path}: DefaultExperiment stopTime"
+        raise ConfigurationError(f"{src} {stop!r} s is invalid; allowed: a finite time > the start time {start:g} s")
+    check_steps(stop - start, o.step)
+    return start, stop
+
+
+def with_times(o: RunOptions, desc) -> RunOptions:
+    """``o`` with ``stop`` filled in from the SSP (see :func:`times`)."""
+    return replace(o, stop=times(o, desc)[1])
 
 
 def contact_fmu(ssp, contact: str | None) -> Path | None:
@@ -118,6 +166,8 @@ def _contact_fmu(o: RunOptions) -> Path | None:
     if not path.exists():
         raise ConfigurationError(f"--contact {o.contact}: FMU {path} does not exist; allowed: "
                                  f"{', '.join(CONTACT_LAWS)} (FMUs next to the SSP) or a path to a .fmu")
+    from cosim.master.ssp import check_fmu_archive
+    check_fmu_archive(path, f"--contact {o.contact}")
     return path
 
 
@@ -159,6 +209,7 @@ def build_system(o: RunOptions):
     record = {k: v for k, v in EXTRA_RECORD.items() if any(c.name == k for c in desc.components)}
     changed = parameter_bindings(desc, o.parameters) if o.parameters else {}
     system = load_system(desc, replace=replace, record=record)
+    system.description = desc
     V = o.speed_kmh / 3.6
     dropped = system.dropped_bindings
     for inst, values in changed.items():
@@ -175,29 +226,151 @@ def build_system(o: RunOptions):
             params["seed"] = o.seed
         if o.offset is not None and inst in ("bogie", "bogie1") and "y0_wheelset1" in slave.variables:
             params["y0_wheelset1"] = o.offset
+    _check_track_options(o, system)
     system.check()
     return system, dropped
 
 
-def run(o: RunOptions, progress=None):
-    """Run the co-simulation; write CSV/JSON/plots into ``o.out``; return (table, summary)."""
+def _check_track_options(o: RunOptions, system) -> None:
+    """--track-class / --seed need a component that takes them (else they would be ignored)."""
+    for opt, value, var in (("--track-class", o.track_class, "track_class"), ("--seed", o.seed, "seed")):
+        if value is not None and not any(var in s.variables for s in system.slaves.values()):
+            raise ConfigurationError(f"{opt} {value}: {o.ssp} has no track component (no FMU with a '{var}' "
+                                     "parameter); the option would have no effect, drop it")
+
+
+def track_values(system) -> dict:
+    """``track_class`` and ``seed`` the run uses (from the options or the SSP bindings)."""
+    for inst, slave in system.slaves.items():
+        if "track_class" in slave.variables:
+            p = system.parameters.get(inst, {})
+            return {"instance": inst, "track_class": p.get("track_class", slave.variables["track_class"].start),
+                    "seed": p.get("seed", getattr(slave.variables.get("seed"), "start", None))}
+    return {}
+
+
+class _Canonical:
+    """Sink pieces of a streamed run: canonical columns to results.csv, RMS over every row."""
+
+    def __init__(self, path, meta):
+        self.csv = CsvSink(path, meta, select=self._select)
+        self.sumsq, self.count = None, 0
+
+    @staticmethod
+    def _select(columns):
+        t = canonical_table(Table(columns, np.zeros((0, len(columns)))))
+        index = [columns.index(c) for c in _canonical_sources(columns, t.columns)]
+        return t.columns, index
+
+    def start(self, columns):
+        self.csv.start(columns)
+        self.sumsq = np.zeros(len(self.csv.columns) - 1)
+
+    def write(self, rows):
+        data = rows[:, self.csv._index]
+        self.csv.write(rows)
+        np.add(self.sumsq, np.einsum("ij,ij->j", data[:, 1:], data[:, 1:]), out=self.sumsq)
+        self.count += len(rows)
+
+    def close(self, **meta):
+        self.csv.close(**meta)
+
+    def rms(self) -> dict:
+        if self.sumsq is None or not self.count:
+            return {}
+        return {c: float(np.sqrt(v / self.count)) for c, v in zip(self.csv.columns[1:], self.sumsq)}
+
+
+def _canonical_sources(columns, canonical_names):
+    """The raw column each canonical column comes from (first match, as canonical_table)."""
+    src, seen = {"time": "time"}, set()
+    for name in columns[1:]:
+        c = canonical(name)
+        if c is not None and c not in seen:
+            src[c] = name
+            seen.add(c)
+    return [src[c] for c in canonical_names]
+
+
+def _check_output_size(o: RunOptions, system, start: float, stop: float, keep: bool) -> None:
+    rows = int(round((stop - start) / output_interval(o))) + 1
+    cols = 1 + len({(c.start, c.start_connector) for c in system.connections}) \
+        + sum(len(set(v)) for v in system.record.values())
+    written = 2 * rows * cols if o.out else 0        # results_raw.csv and (at most as wide) results.csv
+    if written > MAX_OUTPUT_VALUES:
+        raise ConfigurationError(f"--stop {stop:g} s with output every {output_interval(o):g} s writes about "
+                                 f"{written:.3g} values ({rows} rows x {cols} columns, twice); allowed: at most "
+                                 f"{MAX_OUTPUT_VALUES:.0e} (raise --output-interval or shorten --stop)")
+    if keep and rows * cols > MAX_MEMORY_VALUES:
+        raise ConfigurationError(f"--stop {stop:g} s with output every {output_interval(o):g} s keeps "
+                                 f"{rows * cols:.3g} values in memory; allowed: at most {MAX_MEMORY_VALUES:.0e} "
+                                 "(raise --output-interval, shorten --stop, or stream: run(..., keep=False) with --out)")
+
+
+def options_record(o: RunOptions) -> dict:
+    """Every option of the run, JSON-ready (paths as strings)."""
+    return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(o).items()}
+
+
+def run(o: RunOptions, progress=None, keep: bool = True):
+    """Run the co-simulation; stream CSVs and write JSON/plots into ``o.out``; return (table, summary).
+
+    With ``o.out`` the rows go to ``results_raw.csv`` (every recorded output) and
+    ``results.csv`` (canonical names) in chunks while the run goes; ``summary.json`` records
+    every option, the track class and seed used and the status. ``keep=False`` (needs
+    ``o.out``) keeps only about :data:`PLOT_ROWS` rows in memory: the returned table is then
+    that thinned copy, for plots. On a failure or interrupt the files so far are renamed
+    ``results_partial.csv`` / ``results_raw_partial.csv``, ``summary.json`` gets the status,
+    and the error is re-raised.
+    """
+    if not keep and o.out is None:
+        raise ConfigurationError("run(keep=False) streams to files: give RunOptions.out")
     system, dropped = build_system(o)
+    start, stop = times(o, system.description)
+    o = replace(o, stop=stop)
+    _check_output_size(o, system, start, stop, keep)
     algo = make_algorithm(o.algorithm)
     out = Path(o.out) if o.out else None
-    ex = Execution(system, algo, step=o.step, output_interval=output_interval(o))
-    partial = out / "results_partial.csv" if out else None
-    res = ex.run(o.stop, partial_csv=partial, progress=progress)
+    summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "start_s": start, "stop_s": stop, "step_s": o.step,
+               "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "track": track_values(system),
+               "options": options_record(o), "dropped_bindings": dropped}
+    sinks, canon = [], None
+    if out:
+        meta = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "algorithm": o.algorithm, "step_s": o.step}
+        canon = _Canonical(out / "results.csv", meta)
+        sinks = [CsvSink(out / "results_raw.csv", meta), canon]
+    n_rows = int(round((stop - start) / output_interval(o))) + 1
+    observer = Observer(sinks=sinks, keep=True if keep else max(1, -(-n_rows // PLOT_ROWS)))
+    ex = Execution(system, algo, step=o.step, output_interval=output_interval(o), observer=observer)
+    try:
+        res = ex.run(stop, start=start, progress=progress)
+    except BaseException as exc:
+        if out:
+            _keep_partial(out, summary, exc)
+        raise
     table = canonical_table(res.table)
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)
-    summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "stop_s": o.stop, "step_s": o.step,
-               "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "steps": res.steps,
-               "dropped_bindings": dropped, **res.info,
-               "rms": {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]}}
+    rms = canon.rms() if canon else {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]}
+    summary.update(status="completed", steps=res.steps, **res.info, rms=rms)
     if out:
-        out.mkdir(parents=True, exist_ok=True)
-        table.to_csv(out / "results.csv")
-        res.table.to_csv(out / "results_raw.csv")
-        (out / "summary.json").write_text(json.dumps(summary, indent=2))
+        summary["results_csv"] = str(out / "results.csv")
         from cosim.studies.plots import time_histories
         summary["plot"] = str(time_histories(table, out / "key_signals.png", f"{Path(o.ssp).stem} at {o.speed_kmh:g} km/h"))
+        write_json(out / "summary.json", summary)
     return table, summary
+
+
+def _keep_partial(out: Path, summary: dict, exc: BaseException) -> None:
+    """Rename the streamed files to *_partial.csv and record the status; never raises."""
+    status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+    try:
+        for name in ("results", "results_raw"):
+            for ext in (".csv", ".json"):
+                f = out / f"{name}{ext}"
+                if f.exists():
+                    f.replace(out / f"{name}_partial{ext}")
+        summary.update(status=status, stopped_at_s=getattr(exc, "time", None), error=str(exc) or type(exc).__name__,
+                       results_csv=str(out / "results_partial.csv"))
+        write_json(out / "summary.json", summary)
+    except Exception:  # noqa: BLE001 -- the run's own error is what the caller must see
+        pass

@@ -1,28 +1,116 @@
-"""The execution: clock, initialisation, observers, failure handling.
+"""The execution: clock, initialisation, observers, failure and interrupt handling.
 
 Time is always ``t0 + n * h`` with an integer tick count ``n`` (never ``t += h``). A failure
 mid-run frees every FMU (``finally``), writes the results recorded so far, and re-raises
 the :class:`~cosim.errors.SimulationError` naming the instance, the time and the call.
+
+SIGINT (and SIGTERM under :func:`interruptible`) never raise inside an FMU: while a run is
+going the signal only sets a flag, checked at every step boundary (and between the FMU
+calls of instantiation), where the run stops with :class:`~cosim.errors.Interrupted`
+after freeing every FMU and writing the rows so far. A KeyboardInterrupt raised inside a
+pythonfmu FMU's Python code would come back as an ``fmi2Fatal`` status and an instance
+that can never be freed.
+
+Rows go to the observer's sinks (e.g. :class:`~cosim.results.CsvSink`) in chunks, so a
+long run need not hold its rows in memory (``Observer(keep=False, sinks=[...])``).
 """
 from __future__ import annotations
 
+import contextlib
+import math
+import signal
+import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import ConfigurationError, DivergenceError, SimulationError
+from cosim.errors import ConfigurationError, DivergenceError, Interrupted, SimulationError
 from cosim.master.algorithms import Algorithm, Jacobi, ticks
 from cosim.results import Table
 
+#: rows an observer buffers before handing them to its sinks
+CHUNK_ROWS = 2048
+
+
+class _StopFlag:
+    """Signal received while a run is going (checked at step boundaries)."""
+
+    signum: int | None = None
+    active: int = 0
+
+
+_STOP = _StopFlag()
+
+
+def _handler(signum, frame):
+    _STOP.signum = signum
+    if _STOP.active == 0:    # no run to stop at a step boundary: stop here
+        raise Interrupted(None, signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def interruptible(signals=(signal.SIGINT, signal.SIGTERM)):
+    """Route ``signals`` to the step-boundary stop while the block runs (main thread only).
+
+    Outside a running :meth:`Execution.run` such a signal raises
+    :class:`~cosim.errors.Interrupted` at once. Nested use is harmless; the previous
+    handlers are restored at the end.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in signals}
+    mine = [s for s in signals if old[s] is not _handler]
+    for s in mine:
+        signal.signal(s, _handler)
+    try:
+        yield
+    finally:
+        for s in mine:
+            signal.signal(s, old[s])
+
+
+def stop_requested() -> str | None:
+    """Name of the signal that asked the running execution to stop, or None."""
+    return signal.Signals(_STOP.signum).name if _STOP.signum is not None else None
+
+
+def check_interval(start, stop) -> None:
+    """ConfigurationError unless ``start`` and ``stop`` are finite with ``stop > start``."""
+    for name, v in (("start", start), ("stop", stop)):
+        if not isinstance(v, (int, float)) or isinstance(v, bool) or not math.isfinite(v):
+            raise ConfigurationError(f"{name} time {v!r} s is invalid; allowed: a finite number")
+    if not stop > start:
+        raise ConfigurationError(f"stop time {stop!r} s is invalid; allowed: > start time {start!r} s")
+
 
 class Observer:
-    """Records ``time`` and the system's output vector at every output point."""
+    """Records ``time`` and the system's output vector at every output point.
 
-    def __init__(self, names=None):
+    Parameters
+    ----------
+    names : list of str, optional
+        Outputs to record (default: every output of the system).
+    sinks : list, optional
+        Objects with ``start(columns)``, ``write(rows)`` and ``close(**meta)`` (e.g.
+        :class:`~cosim.results.CsvSink`), fed in chunks of ``chunk_rows`` rows while the run goes.
+    keep : bool or int
+        Keep the rows in memory for :meth:`table`: True every row, an int k every k-th
+        row (e.g. for a plot of a long run), False none.
+    chunk_rows : int
+        Rows buffered before they go to the sinks.
+    """
+
+    def __init__(self, names=None, sinks=(), keep=True, chunk_rows: int = CHUNK_ROWS):
         self.names = names
-        self.rows: list[np.ndarray] = []
+        self.sinks = list(sinks)
+        self.every_kept = 1 if keep is True else int(keep)
+        self.chunk_rows = int(chunk_rows)
         self.columns = ["time"] + list(names or [])
+        self._kept: list[np.ndarray] = []
+        self._buf = None
+        self._n = self._seen = 0
 
     def start(self, system) -> None:
         self.columns = ["time"] + system.y_names
@@ -34,18 +122,54 @@ class Observer:
                 raise ConfigurationError(f"cannot record {', '.join(missing)}: not an output of the system")
             self.select = np.array([idx[n] for n in self.names], dtype=int)
             self.columns = ["time"] + list(self.names)
+        self._buf = np.empty((self.chunk_rows, len(self.columns)))
+        self._n = 0
+        for sink in self.sinks:
+            sink.start(self.columns)
 
     def observe(self, t: float, system) -> None:
-        y = system.Y if self.select is None else system.Y[self.select]
-        self.rows.append(np.concatenate([[t], y]))
+        row = self._buf[self._n]
+        row[0] = t
+        row[1:] = system.Y if self.select is None else system.Y[self.select]
+        self._n += 1
+        if self._n == self.chunk_rows:
+            self.flush()
+
+    def flush(self) -> None:
+        """Hand the buffered rows to the sinks (and keep those asked for)."""
+        if self._buf is None or not self._n:
+            return
+        rows = self._buf[:self._n]
+        for sink in self.sinks:
+            sink.write(rows)
+        if self.every_kept:
+            first = (-self._seen) % self.every_kept
+            self._kept.append(rows[first::self.every_kept].copy())
+        self._seen += self._n
+        self._n = 0
+
+    def finish(self, **meta) -> None:
+        """Flush and close every sink, passing ``meta`` (e.g. ``status``); never raises twice."""
+        self.flush()
+        for sink in self.sinks:
+            sink.close(**meta)
+
+    @property
+    def rows(self) -> int:
+        """Rows observed so far."""
+        return self._seen + self._n
 
     def table(self, meta=None) -> Table:
-        data = np.array(self.rows) if self.rows else np.zeros((0, len(self.columns)))
+        """The rows kept in memory (flushed ones and the buffer) as a table."""
+        self.flush()
+        data = np.concatenate(self._kept) if self._kept else np.zeros((0, len(self.columns)))
         return Table(self.columns, data, meta)
 
 
 @dataclass
 class RunResult:
+    """``table``: the rows the observer kept (see ``Observer(keep=...)``); ``status`` completed."""
+
     table: Table
     steps: int
     final_time: float
@@ -72,8 +196,8 @@ class Execution:
     def __init__(self, system, algorithm: Algorithm | None = None, step: float = 1e-3,
                  output_interval: float | None = None, observer: Observer | None = None,
                  divergence_bound: float = 1e10, init_iterations: int = 20):
-        if not step > 0:
-            raise ConfigurationError(f"step {step!r} s is invalid; allowed: > 0")
+        if not (isinstance(step, (int, float)) and math.isfinite(step) and step > 0):
+            raise ConfigurationError(f"step {step!r} s is invalid; allowed: a finite number > 0")
         self.system, self.algorithm = system, algorithm or Jacobi()
         self.h = float(step)
         self.every = ticks(output_interval or step, step)
@@ -87,6 +211,7 @@ class Execution:
             self.system.slaves[inst].instantiate(t0)
             for name, value in self.system.parameters.get(inst, {}).items():
                 self.system.slaves[inst].set_start(name, value)
+            self._stop_point(t0)
 
     def _initialize(self) -> None:
         """Propagate start values along the connections until consistent, in init mode."""
@@ -129,10 +254,27 @@ class Execution:
     def run(self, stop: float, start: float = 0.0, partial_csv: Path | None = None, progress=None) -> RunResult:
         """Simulate from ``start`` to ``stop`` (s); returns the recorded table.
 
-        On failure, every FMU is freed, the rows recorded so far are written to
-        ``partial_csv`` (if given) and the error is re-raised.
+        On failure or interrupt, every FMU is freed, the observer's sinks are closed with
+        ``status`` ``failed``/``interrupted`` and ``stopped_at_s``, the rows kept so far are
+        written to ``partial_csv`` (if given, its status in the JSON beside it) and the
+        error (:class:`~cosim.errors.SimulationError`, :class:`~cosim.errors.Interrupted`,
+        ...) is re-raised. ``stop <= start`` or a non-finite time is a ConfigurationError.
         """
-        n_total = ticks(stop - start, self.h) if stop > start else 0
+        check_interval(start, stop)
+        n_total = ticks(stop - start, self.h)
+        _STOP.signum, _STOP.active = None, _STOP.active + 1
+        try:
+            with interruptible((signal.SIGINT,)):
+                return self._run(start, n_total, partial_csv, progress)
+        finally:
+            _STOP.active -= 1
+
+    def _stop_point(self, t: float) -> None:
+        """Raise Interrupted at ``t`` if a signal asked to stop."""
+        if _STOP.signum is not None:
+            raise Interrupted(t, stop_requested())
+
+    def _run(self, start, n_total, partial_csv, progress) -> RunResult:
         sys = self.system
         n = 0
         try:
@@ -145,6 +287,7 @@ class Execution:
             self._absY = np.empty_like(sys.Y)
             self._fast_check = bool(np.isfinite(self._limits).all())
             self.observer.observe(start, sys)
+            self._stop_point(start)
             while n < n_total:
                 t = start + n * self.h
                 to_output = self.every - (n % self.every)
@@ -160,15 +303,29 @@ class Execution:
                     self.observer.observe(start + n * self.h, sys)
                 if progress is not None:
                     progress(k)
-        except SimulationError:
-            if partial_csv is not None:
-                self.observer.table({"status": "failed", "failed_at_s": start + n * self.h}).to_csv(partial_csv)
+                if _STOP.signum is not None:
+                    self._stop_point(start + n * self.h)
+        except BaseException as exc:
+            status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "failed"
+            self._save_partial(status, start + n * self.h, exc, partial_csv)
             raise
         finally:
             for inst in sys.names:
                 sys.slaves[inst].free()
+        self.observer.finish(status="completed", stopped_at_s=start + n * self.h)
         info = {"algorithm": self.algorithm.name, "step_s": self.h}
         if self.algorithm.adaptive:
             info.update(accepted=self.algorithm.accepted, rejected=self.algorithm.rejected)
         return RunResult(self.observer.table({"algorithm": self.algorithm.name, "step_s": self.h}),
                          n, start + n * self.h, info)
+
+    def _save_partial(self, status: str, t: float, exc: BaseException, partial_csv) -> None:
+        """Close the sinks and write the kept rows with their status; a second error here
+        must not hide the first."""
+        meta = {"status": status, "stopped_at_s": t, "error": str(exc) or type(exc).__name__}
+        try:
+            self.observer.finish(**meta)
+            if partial_csv is not None:
+                self.observer.table(meta).to_csv(partial_csv)
+        except Exception:  # noqa: BLE001 -- e.g. a full disk; the run's own error is re-raised
+            pass

@@ -26,22 +26,30 @@ _HERE = Path(__file__).resolve().parent
 #: vehicle name -> built-in data file
 VEHICLES = {"metro": "metro.toml", "power-bogie": "power_bogie.toml"}
 
-#: kind -> (lower, lower inclusive, upper, upper inclusive, text)
+#: kind -> (lower, lower inclusive, upper, upper inclusive, text). The upper bounds are far
+#: (20x to 1000x) above every value of both seed vehicles and still physical, so that a typo
+#: such as K_sy = 1e30 is refused instead of giving a meaningless, ill-conditioned result:
+#: mass 1e6 kg (the car body is 4.8e4), inertia 1e9 kg m^2 (4.5e6), lengths 100 m (7.3),
+#: stiffness 1e10 N/m or N m/rad (1.6e7; a Hertzian contact is ~1e9), damping 1e9 (1.6e5),
+#: creep coefficients 1e10 (1.0e8), modulus 1e12 Pa (steel 2.06e11; diamond ~1.2e12),
+#: acceleration 100 m/s^2 (g), a finite radius 1e6 m (inf: a flat direction).
 KINDS = {
-    "mass": (0.0, False, math.inf, False, "> 0 kg"),
-    "inertia": (0.0, False, math.inf, False, "> 0 kg m^2"),
-    "length": (0.0, False, math.inf, False, "> 0 m"),
-    "distance": (0.0, True, math.inf, False, ">= 0 m"),
-    "stiffness": (0.0, True, math.inf, False, ">= 0"),
-    "damping": (0.0, True, math.inf, False, ">= 0"),
-    "creep": (0.0, True, math.inf, False, ">= 0"),
+    "mass": (0.0, False, 1e6, True, "> 0 and <= 1e6 kg"),
+    "inertia": (0.0, False, 1e9, True, "> 0 and <= 1e9 kg m^2"),
+    "length": (0.0, False, 100.0, True, "> 0 and <= 100 m"),
+    "distance": (0.0, True, 100.0, True, ">= 0 and <= 100 m"),
+    "stiffness": (0.0, True, 1e10, True, ">= 0 and <= 1e10 (N/m or N m/rad)"),
+    "damping": (0.0, True, 1e9, True, ">= 0 and <= 1e9 (N s/m or N m s/rad)"),
+    "creep": (0.0, True, 1e10, True, ">= 0 and <= 1e10 (N, N m or N m^2)"),
     "conicity": (0.0, False, 0.5, True, "0 < value <= 0.5"),
-    "modulus": (0.0, False, math.inf, False, "> 0 Pa"),
+    "modulus": (0.0, False, 1e12, True, "> 0 and <= 1e12 Pa"),
     "poisson": (0.0, True, 0.5, False, "0 <= value < 0.5"),
-    "acceleration": (0.0, False, math.inf, False, "> 0 m/s^2"),
-    "radius": (0.0, False, math.inf, True, "> 0 m (inf for a flat direction)"),
+    "acceleration": (0.0, False, 100.0, True, "> 0 and <= 100 m/s^2"),
+    "radius": (0.0, False, 1e6, True, "> 0 and <= 1e6 m, or inf for a flat direction"),
     "count": (1.0, True, 100.0, True, "a whole number from 1 to 100"),
 }
+#: largest parameter file read, bytes
+MAX_FILE_BYTES = 1_000_000
 
 
 @dataclass(frozen=True)
@@ -76,16 +84,24 @@ class Parameter:
 
 
 def _check_value(origin: str, name: str, raw, kind: str) -> float:
-    """Return ``raw`` as a float after checking type, finiteness and range."""
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+    """Return ``raw`` as a float after checking type, finiteness and range.
+
+    Types are exact: an int or float (a TOML boolean or string is refused). Text is parsed
+    only when it comes from the command line (``origin`` an option such as ``--set``).
+    """
+    if isinstance(raw, str) and origin.startswith("--"):
         try:
             raw = float(raw)
-        except (TypeError, ValueError):
-            raise ParameterError(origin, name, raw, "a number") from None
+        except ValueError:
+            raise ParameterError(origin, name, raw, f"a number, {KINDS[kind][4]}") from None
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise ParameterError(origin, name, raw, f"a number (not {type(raw).__name__}), {KINDS[kind][4]}")
     value = float(raw)
     lo, lo_inc, hi, hi_inc, text = KINDS[kind]
-    if math.isnan(value) or (math.isinf(value) and kind != "radius"):
+    if math.isnan(value) or (math.isinf(value) and not (kind == "radius" and value > 0)):
         raise ParameterError(origin, name, raw, f"a finite number, {text}")
+    if kind == "radius" and math.isinf(value):
+        return value
     ok_lo = value >= lo if lo_inc else value > lo
     ok_hi = value <= hi if hi_inc else value < hi
     if not (ok_lo and ok_hi):
@@ -193,13 +209,30 @@ def parse_overrides(items: Iterable[str] | None) -> dict[str, str]:
 
 
 def _read_toml(path: Path) -> dict:
+    path = Path(path)
     try:
+        if path.is_dir():
+            raise ParameterError(str(path), "<file>", str(path), "a TOML file, not a folder")
+        if path.stat().st_size > MAX_FILE_BYTES:
+            raise ParameterError(str(path), "<file>", str(path), f"a TOML file of at most {MAX_FILE_BYTES} bytes")
         with open(path, "rb") as fh:
             return tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError(str(path), "<file>", str(path), "an existing TOML file") from None
+    except UnicodeDecodeError:
+        raise ParameterError(str(path), "<file>", str(path), "a UTF-8 TOML text file (this one is binary)") from None
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError(str(path), "<file>", str(exc), "valid TOML") from None
+    except OSError as exc:
+        raise ParameterError(str(path), "<file>", str(path), f"a readable TOML file ({exc.strerror or exc})") from None
+
+
+def check_file(path, option: str = "--params") -> None:
+    """ParameterError (naming ``option``) unless ``path`` is a readable TOML text file."""
+    try:
+        _read_toml(Path(path))
+    except ParameterError as exc:
+        raise ParameterError(f"{option} {path}", "<file>", exc.value, exc.allowed) from None
 
 
 def _builtin(vehicle: str) -> tuple[Path, dict]:
@@ -230,6 +263,8 @@ def _records_from_builtin(path: Path, data: dict) -> dict[str, Parameter]:
 def _apply_user_file(path: Path, recs: dict[str, Parameter]) -> dict[str, Parameter]:
     data = _read_toml(path)
     table = data.get("parameters", data)
+    if not isinstance(table, dict):
+        raise ParameterError(str(path), "parameters", table, "a table of NAME = VALUE entries")
     missing = [k for k in recs if k not in table]
     for name in table:
         if name not in recs:

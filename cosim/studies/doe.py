@@ -59,7 +59,7 @@ def parse_levels(text: str | None) -> dict[str, tuple[str, str]]:
         name, sep, rng = item.partition("=")
         lo, sep2, hi = rng.partition(":")
         if not (sep and sep2 and lo and hi):
-            raise ParameterError("--levels", item.strip(), None, "NAME=LOW:HIGH, e.g. C_sy=2.5e4:1e5")
+            raise ConfigurationError(f"--levels {item.strip()!r} is invalid; allowed: NAME=LOW:HIGH, e.g. C_sy=2.5e4:1e5")
         out[name.strip()] = (lo.strip(), hi.strip())
     return out
 
