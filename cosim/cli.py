@@ -279,6 +279,8 @@ def cmd_ride(args) -> int:
                   f"{r['en12299_wb_vertical']:8.4f}"
                   + ("" if r["linearly_stable"] else f"  LINEARLY UNSTABLE here ({r['least_stable_mode']}, "
                      f"growth {r['max_growth_rate_1_per_s']:+.3f} 1/s): the response grows, not a comfort value"))
+        for why in sorted({w for r in res["speeds"] for w in r.get("missing", {}).values()}):
+            print(f"note: {why}")
         print(f"(m/s^2, m; Sperling Wz; EN 12299 weighted RMS m/s^2) written to {args.out}")
     return _report_failures(res)
 

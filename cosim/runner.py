@@ -126,11 +126,11 @@ def validate(o: RunOptions) -> None:
         check_writable_folder(o.out, "--out")
 
 
-def check_steps(duration: float, step: float) -> int:
+def check_steps(duration: float, step: float, what: str = "--stop") -> int:
     """Macro steps of a run of ``duration`` s at ``step`` s; ConfigurationError above :data:`MAX_STEPS`."""
     n = duration / step
     if not n <= MAX_STEPS:
-        raise ConfigurationError(f"--stop {duration:g} s at --step {step:g} s is {n:.3g} macro steps; "
+        raise ConfigurationError(f"{what} {duration:g} s at --step {step:g} s is {n:.3g} macro steps; "
                                  f"allowed: at most {MAX_STEPS:.0e} steps per run (shorten --stop or raise --step)")
     return int(round(n))
 
@@ -142,7 +142,7 @@ def times(o: RunOptions, desc) -> tuple[float, float]:
     if not (_finite(stop) and stop > start):
         src = "--stop" if o.stop is not None else f"{desc.path}: DefaultExperiment stopTime"
         raise ConfigurationError(f"{src} {stop!r} s is invalid; allowed: a finite time > the start time {start:g} s")
-    check_steps(stop - start, o.step)
+    check_steps(stop - start, o.step, "--stop" if o.stop is not None else "the SSP's DefaultExperiment, run of")
     return start, stop
 
 

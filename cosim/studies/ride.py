@@ -111,8 +111,12 @@ def metrics(table, settle_s: float = 1.0) -> dict:
     fs = 1.0 / float(np.median(np.diff(t)))
     ay, az, y = table["carbody.y_ddot"][keep], table["carbody.z_ddot"][keep], table["carbody.y"][keep]
     stats = comfort.ride_statistics(ay, y, fs)
-    en = comfort.en12299_comfort(ay, az, fs) if t[keep][-1] - t[keep][0] >= 5.0 else None
+    analysed = float(t[keep][-1] - t[keep][0])
+    en = comfort.en12299_comfort(ay, az, fs) if analysed >= 5.0 else None
+    why = (f"EN 12299 N_MV needs one 5 s comfort block after the {settle_s:g} s settle time; "
+           f"{analysed:g} s were analysed (give --stop {settle_s + 5.0:g} or more)")
     return {
+        "missing": {} if en is not None else {"en12299_n_mv": why, "en12299_comfort": why},
         # standard deviations with ddof=1 (MATLAB's std, the seed's tool)
         "std_acc_lateral": stats["std_acc"], "std_stroke_lateral": stats["std_disp"],
         "max_acc_lateral": stats["max_abs_acc"], "std_acc_vertical": float(np.std(az, ddof=1)),
