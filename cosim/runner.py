@@ -25,7 +25,7 @@ MAX_OUTPUT_VALUES = 200_000_000
 #: values (rows x columns) a run keeps in memory for its returned table, at most (400 MB)
 MAX_MEMORY_VALUES = 50_000_000
 #: rows of a streamed run kept in memory for its plot
-PLOT_ROWS = 5000
+PLOT_ROWS = 2000
 #: simulated time when neither --stop nor the SSP's DefaultExperiment give one, s
 DEFAULT_STOP_S = 10.0
 
