@@ -58,6 +58,9 @@ def _fmt(v, unit="", nd=1):
 
 def _print_stability(rep: dict) -> None:
     print(f"{rep['vehicle']}: {rep['n_states']} states")
+    if rep.get("ill_conditioned"):
+        print(f"  linear critical speed : not reliable, {rep['conditioning_note']}")
+        return
     print(f"  linear critical speed : {_fmt(rep['critical_speed_kmh'], ' km/h')}"
           + ("  (already unstable at the lowest speed searched)" if rep["unstable_below_min"] else ""))
     if rep["critical_mode"]:
@@ -359,15 +362,16 @@ def cmd_track_psd(args) -> int:
 
 
 # ---- options with their allowed ranges, validated in one place ------------------------------
-def _opt(p, *flags, lo=None, hi=None, lo_open=True, unit="", **kw):
+def _opt(p, *flags, lo=None, hi=None, lo_open=True, unit="", allowed=None, **kw):
     """``p.add_argument(*flags, **kw)`` and record the option's range for :func:`_validate`.
 
     The value (if given) must be finite and ``lo < v <= hi`` (``lo <= v`` with
-    ``lo_open=False``); the message names the first flag and the range with its unit.
+    ``lo_open=False``); the message names the first flag and the range with its unit (or
+    ``allowed``, a text of its own).
     """
     action = p.add_argument(*flags, **kw)
     limits = dict(p.get_default("_limits") or {})
-    limits[action.dest] = (flags[0], lo, hi, lo_open, unit)
+    limits[action.dest] = (flags[0], lo, hi, lo_open, allowed or _range_text(lo, hi, lo_open, unit))
     p.set_defaults(_limits=limits)
     return action
 
@@ -386,13 +390,13 @@ def _range_text(lo, hi, lo_open, unit) -> str:
 
 def _validate(args) -> None:
     """Every declared option of the command, before any work (CosimError naming the option)."""
-    for dest, (flag, lo, hi, lo_open, unit) in (getattr(args, "_limits", None) or {}).items():
+    for dest, (flag, lo, hi, lo_open, allowed) in (getattr(args, "_limits", None) or {}).items():
         v = getattr(args, dest, None)
         if v is None:
             continue
         ok = math.isfinite(v) and (lo is None or (v > lo if lo_open else v >= lo)) and (hi is None or v <= hi)
         if not ok:
-            raise CosimError(f"{flag} {v!r} is invalid; allowed: {_range_text(lo, hi, lo_open, unit)}")
+            raise CosimError(f"{flag} {v!r} is invalid; allowed: {allowed}")
     vmin, vmax = getattr(args, "vmin", None), getattr(args, "vmax", None)
     if vmin is not None and vmax is not None and not vmin < vmax:
         raise CosimError(f"--vmin {vmin:g} must be below --vmax {vmax:g} km/h")
@@ -415,6 +419,7 @@ def _dask_opts(p):
 
 def _track_opts(p, default_class=None, default_seed=None):
     _opt(p, "--track-class", type=int, default=default_class, lo=1, hi=8, lo_open=False,
+         allowed="1..6 (FRA; 6 is the best track), 7 German low, 8 German high disturbance",
          help="FRA track class 1..6, 6 the best" + (f" (default {default_class})" if default_class else "")
               + "; 7/8 German low/high disturbance")
     _opt(p, "--seed", type=int, default=default_seed, lo=0, hi=2**31 - 1, lo_open=False,

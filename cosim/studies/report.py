@@ -24,7 +24,9 @@ def stability_report(pset: ParameterSet, v_min_kmh=None, v_max_kmh=None, n_modes
     model = build_model(pset)
     cs = critical_speed(model, lo, hi)
     at = cs.speed_kmh if cs.speed_kmh is not None else hi
-    return {
+    bound = eigenvalue_error_bound(model, at * KMH)
+    ill = not bound <= ILL_CONDITIONED_1_PER_S
+    rep = {
         "vehicle": pset.vehicle,
         "critical_speed_kmh": cs.speed_kmh,
         "hunting_frequency_hz": cs.frequency_hz,
@@ -39,7 +41,32 @@ def stability_report(pset: ParameterSet, v_min_kmh=None, v_max_kmh=None, n_modes
         "least_damped_modes_at_kmh": at,
         "least_damped_modes": [m.as_dict() for m in modes(model, at * KMH)[:n_modes]],
         "parameters": pset.to_dict(),
+        "eigenvalue_error_bound_1_per_s": bound,
+        "ill_conditioned": ill,
     }
+    if ill:   # the crossing of Re(s) = 0 cannot be located: no number rather than a wrong one
+        rep.update(critical_speed_kmh=None, hunting_frequency_hz=None, hunting_wavelength_m=None,
+                   conditioning_note=f"ill-conditioned eigenvalue problem: the eigenvalues may be off by up to "
+                                     f"{bound:.3g} 1/s (eps * cond(eigenvectors) * ||A||); check the parameters "
+                                     "(stiffness or mass values many orders of magnitude apart)")
+    return rep
+
+
+#: eigenvalue error bound above which the critical speed is not reported, 1/s
+ILL_CONDITIONED_1_PER_S = 1e-2
+
+
+def eigenvalue_error_bound(model, V: float) -> float:
+    """First-order bound of the eigenvalues' absolute error at speed ``V`` (m/s), 1/s.
+
+    Bauer-Fike: ``|ds| <= cond(X) * ||dA||`` with X the eigenvector matrix and
+    ``||dA|| ~ eps * ||A||`` the rounding of the state matrix.
+    """
+    A = model.state_space(V)[0]
+    if not np.isfinite(A).all():
+        return float("inf")
+    _, X = np.linalg.eig(A)
+    return float(np.finfo(float).eps * np.linalg.cond(X) * np.linalg.norm(A, 2))
 
 
 def root_locus_rows(pset: ParameterSet, n: int = 60):

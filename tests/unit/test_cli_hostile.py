@@ -191,3 +191,18 @@ def test_strict_json_replaces_non_finite_numbers(tmp_path):
     text = dumps({"a": float("nan"), "b": np.float64("inf"), "c": [np.array([1.0, np.nan])]})
     assert json.loads(text, parse_constant=lambda c: pytest.fail(f"bare {c}")) == \
         {"a": None, "b": "inf", "c": [[1.0, None]]}
+
+
+def test_an_ill_conditioned_stability_problem_gives_no_number():
+    """K_sy = 1e30 (past the parameter bound, set directly): the eigenvalue error bound
+    (Bauer-Fike) dwarfs every growth rate, so no critical speed; the seed sets are well-conditioned."""
+    import dataclasses
+    from cosim import params
+    from cosim.params import ParameterSet
+    from cosim.studies.report import stability_report
+    good = stability_report(params.load("metro"))
+    assert not good["ill_conditioned"] and good["critical_speed_kmh"] > 0
+    recs = dict(params.load("metro")._params)
+    recs["K_sy"] = dataclasses.replace(recs["K_sy"], value=1e30)
+    bad = stability_report(ParameterSet("metro", "test", recs))
+    assert bad["ill_conditioned"] and bad["critical_speed_kmh"] is None and "ill-conditioned" in bad["conditioning_note"]

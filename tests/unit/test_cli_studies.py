@@ -35,7 +35,7 @@ def test_ride_monolithic_json_keys(capsys, tmp_path):
     (["doe", "--engine", "monolithic", "--scheduler", "bogus"], "--scheduler 'bogus' is invalid"),
     (["stability-map", "--vehicle", "metro", "--x", "K_sy=1e5:1e6:3", "--y", "K_sy=1e5:1e6:3"], "two different"),
     (["sweep", "--vehicle", "metro", "--param", "K_sy", "--values", "1e5", "--workers", "0"], "--workers 0"),
-    (["track-psd", "--track-class", "0"], "track_class"),
+    (["track-psd", "--track-class", "0"], "--track-class 0 is invalid"),
 ])
 def test_bad_input_is_refused_before_any_case(capsys, argv, match, monkeypatch):
     from cosim.studies import engine
