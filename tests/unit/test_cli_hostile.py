@@ -206,3 +206,13 @@ def test_an_ill_conditioned_stability_problem_gives_no_number():
     recs["K_sy"] = dataclasses.replace(recs["K_sy"], value=1e30)
     bad = stability_report(ParameterSet("metro", "test", recs))
     assert bad["ill_conditioned"] and bad["critical_speed_kmh"] is None and "ill-conditioned" in bad["conditioning_note"]
+
+
+def test_ride_at_its_shortest_stop_says_why_a_metric_is_missing(tmp_path):
+    rc, out, err = cli("ride", "--engine", "monolithic", "--speeds", "50", "--stop", "5", "--scheduler", "serial",
+                       "--out", tmp_path, "--json")
+    assert rc == 0, err
+    row = json.loads(out, parse_constant=lambda c: pytest.fail(f"bare {c}"))["speeds"][0]
+    keys = ("std_acc_lateral", "sperling_lateral", "en12299_wd_lateral", "en12299_wb_vertical", "en12299_n_mv")
+    missing = [k for k in keys if row[k] is None]
+    assert missing == ["en12299_n_mv"] and "5 s comfort block" in row["missing"]["en12299_n_mv"]

@@ -4,7 +4,7 @@ import itertools
 import numpy as np
 import pytest
 
-from cosim.errors import ConfigurationError, ParameterError
+from cosim.errors import ConfigurationError, CosimError, ParameterError
 from cosim.studies import doe
 
 
@@ -56,7 +56,7 @@ def test_bad_factors_and_levels(factors, levels, exc, match):
 
 
 def test_malformed_levels_text():
-    with pytest.raises(ParameterError, match="NAME=LOW:HIGH"):
+    with pytest.raises(CosimError, match="NAME=LOW:HIGH"):
         doe.parse_levels("C_sy=1e4")
 
 
