@@ -17,7 +17,6 @@ symmetric on a log scale); ``levels`` overrides them per factor (docs/results.md
 from __future__ import annotations
 
 import itertools
-import json
 from dataclasses import replace
 from pathlib import Path
 
@@ -233,5 +232,6 @@ def _write(out: Path, result: dict) -> dict:
     files = {"table3_md": str(out / "table3.md"), "claims_md": str(out / "claims.md")}
     from cosim.studies.plots import doe_effects
     files["effects_png"] = str(doe_effects(result, seed_effects(), out / "doe_effects.png"))
-    (out / "doe.json").write_text(json.dumps({**result, **files}, indent=2, default=float))
+    from cosim.results import write_json
+    write_json(out / "doe.json", {**result, **files})
     return files

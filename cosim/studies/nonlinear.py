@@ -26,7 +26,6 @@ speed from the monolithic model's eigenvalues is drawn next to them.
 """
 from __future__ import annotations
 
-import json
 import math
 import tempfile
 from dataclasses import dataclass, replace
@@ -277,6 +276,7 @@ def _write(out: Path, result: dict) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     png = bifurcation(result, out / "bifurcation.png")
     files = {"bifurcation_png": str(png)}
-    (out / "nonlinear.json").write_text(json.dumps({**result, **files}, indent=2, default=float))
+    from cosim.results import write_json
+    write_json(out / "nonlinear.json", {**result, **files})
     return files
 

@@ -209,7 +209,6 @@ def ride_study(speeds, *, engine: str = "cosim", ssp="dist/MetroVehicle.ssp", tr
 
 
 def _write(out: Path, cases, rep, result) -> dict:
-    import json
     from cosim.studies import comfort
     out.mkdir(parents=True, exist_ok=True)
     done = [(c, o.value) for c, o in zip(cases, rep.outcomes) if o.ok]
@@ -222,5 +221,6 @@ def _write(out: Path, cases, rep, result) -> dict:
                                                                       FIG7_SIGNALS))
         psds = {c.speed_kmh: (np.asarray(v["psd"]["f"]), np.asarray(v["psd"]["lateral"])) for c, v in done}
         files["psd_png"] = str(comfort.plot_psds(psds, out / "ride_psd.png"))
-    (out / "ride.json").write_text(json.dumps({**result, **files}, indent=2, default=float))
+    from cosim.results import write_json
+    write_json(out / "ride.json", {**result, **files})
     return files

@@ -5,7 +5,6 @@
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -164,5 +163,6 @@ def _reproduce(out_dir: Path, n_values: int, workers, progress) -> dict:
     (out_dir / "claims.md").write_text(md_cl + "\n")
     result = {"table_ii": rows, "table_ii_markdown": md_t2, "claims": cl, "claims_markdown": md_cl,
               "sweeps": sweeps, "figures": figs}
-    (out_dir / "seed000.json").write_text(json.dumps(result, indent=2, default=float))
+    from cosim.results import write_json
+    write_json(out_dir / "seed000.json", result)
     return result

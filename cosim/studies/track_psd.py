@@ -7,7 +7,6 @@ band. This is the check ``tests/unit/test_track.py`` makes, as a user-facing rep
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
@@ -56,5 +55,6 @@ def track_psd_check(track_class=5, seed: int = 1, out=None) -> dict:
         res["png"] = str(track_psd(rows, out / "track_psd.png"))
         slim = {**res, "directions": [{k: v for k, v in r.items() if k not in ("omega", "welch", "target")}
                                       for r in rows]}
-        (out / "track_psd.json").write_text(json.dumps(slim, indent=2))
+        from cosim.results import write_json
+        write_json(out / "track_psd.json", slim)
     return res
