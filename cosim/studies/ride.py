@@ -111,8 +111,12 @@ def metrics(table, settle_s: float = 1.0) -> dict:
     fs = 1.0 / float(np.median(np.diff(t)))
     ay, az, y = table["carbody.y_ddot"][keep], table["carbody.z_ddot"][keep], table["carbody.y"][keep]
     stats = comfort.ride_statistics(ay, y, fs)
-    en = comfort.en12299_comfort(ay, az, fs) if t[keep][-1] - t[keep][0] >= 5.0 else None
+    analysed = float(t[keep][-1] - t[keep][0])
+    en = comfort.en12299_comfort(ay, az, fs) if analysed >= 5.0 else None
+    why = (f"EN 12299 N_MV needs one 5 s comfort block after the {settle_s:g} s settle time; "
+           f"{analysed:g} s were analysed (give --stop {settle_s + 5.0:g} or more)")
     return {
+        "missing": {} if en is not None else {"en12299_n_mv": why, "en12299_comfort": why},
         # standard deviations with ddof=1 (MATLAB's std, the seed's tool)
         "std_acc_lateral": stats["std_acc"], "std_stroke_lateral": stats["std_disp"],
         "max_acc_lateral": stats["max_abs_acc"], "std_acc_vertical": float(np.std(az, ddof=1)),
@@ -205,7 +209,6 @@ def ride_study(speeds, *, engine: str = "cosim", ssp="dist/MetroVehicle.ssp", tr
 
 
 def _write(out: Path, cases, rep, result) -> dict:
-    import json
     from cosim.studies import comfort
     out.mkdir(parents=True, exist_ok=True)
     done = [(c, o.value) for c, o in zip(cases, rep.outcomes) if o.ok]
@@ -218,5 +221,6 @@ def _write(out: Path, cases, rep, result) -> dict:
                                                                       FIG7_SIGNALS))
         psds = {c.speed_kmh: (np.asarray(v["psd"]["f"]), np.asarray(v["psd"]["lateral"])) for c, v in done}
         files["psd_png"] = str(comfort.plot_psds(psds, out / "ride_psd.png"))
-    (out / "ride.json").write_text(json.dumps({**result, **files}, indent=2, default=float))
+    from cosim.results import write_json
+    write_json(out / "ride.json", {**result, **files})
     return files
