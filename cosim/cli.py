@@ -509,8 +509,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out", help="output folder of report.html/.md, PNGs, JSON (default: out)")
     p.add_argument("--dist", default="dist", help="folder of the FMUs and SSPs, built there when missing or stale "
                                                   "(default: dist)")
-    p.add_argument("--stop", type=float, default=3.0, help="simulated time of each co-simulation, s (default 3)")
-    p.add_argument("--step", type=float, default=1e-3, help="macro step, s (default 0.001)")
+    _opt(p, "--stop", type=float, default=3.0, lo=0.2, hi=60, lo_open=False, unit="s",
+         help="simulated time of each co-simulation, s (default 3)")
+    _opt(p, "--step", type=float, default=1e-3, lo=1e-4, hi=4e-3, lo_open=False, unit="s",
+         help="macro step, s (default 0.001)")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_quickstart)
 

@@ -128,6 +128,8 @@ def validate(o: RunOptions) -> None:
 
 def check_steps(duration: float, step: float, what: str = "--stop") -> int:
     """Macro steps of a run of ``duration`` s at ``step`` s; ConfigurationError above :data:`MAX_STEPS`."""
+    if not step > 0:
+        raise ConfigurationError(f"--step {step!r} is invalid; allowed: > 0 s")
     n = duration / step
     if not n <= MAX_STEPS:
         raise ConfigurationError(f"{what} {duration:g} s at --step {step:g} s is {n:.3g} macro steps; "
