@@ -1,40 +1,64 @@
-"""Where the cases of a study run: Dask (``dask.distributed``), or serially in this process.
+"""Where the cases of a study run, chosen per batch: this process, a LocalCluster, or a given cluster.
 
 Every study is a list of independent cases and one top-level function ``fn(case) -> dict``.
 :func:`run_cases` sends them to
 
-* a ``LocalCluster`` on this machine (the default; one single-threaded worker process per
-  core, BLAS pinned to one thread by Dask's worker environment),
-* an existing cluster, ``scheduler="tcp://host:8786"`` (``--scheduler ADDRESS``): the
-  workers must have rail-cosim installed and see the same files (SSP/FMU paths are passed
-  as they are, so use a shared file system),
-* or ``scheduler="serial"``: in this process, one after the other (debugging, profiling).
+* ``scheduler=None`` (the default): the cheaper of this process and a Dask ``LocalCluster``
+  (one single-threaded worker process per core, BLAS pinned to one thread by Dask's worker
+  environment), chosen from the batch by :func:`choose`: cases x cost per case in this
+  process, against the cluster's start-up + cases / workers x cost + a scheduling cost per
+  task. The cost per case is the case function's own estimate (``fn.cost_s(case)``, seconds
+  on one core, see :func:`estimate`) or, for a function without one, the measured time of
+  the first case, run here. One worker (``workers=1``) always means this process;
+* ``scheduler="local"``: a LocalCluster whatever the batch;
+* ``scheduler="tcp://host:8786"`` (``--scheduler ADDRESS``): an existing cluster. Its workers
+  must have rail-cosim installed and see the same files (SSP/FMU paths are passed as they
+  are, so use a shared file system);
+* ``scheduler="serial"``: in this process, one after the other (debugging, profiling).
 
-FMUs are loaded inside the case function, i.e. inside the worker that runs it. Cases carry
-their own seeds, so the results do not depend on where or in which order they ran.
+:func:`session` keeps one choice open for several batches: a LocalCluster started for one
+batch serves every later batch of the session (a command, or a Python session through
+``with engine.session(): ...``), and is closed when the session ends. Without a session each
+batch is its own.
+
+FMUs are loaded inside the case function, i.e. inside the process that runs it. Cases carry
+their own seeds, so the results do not depend on where or in which order they ran (tests:
+serial, LocalCluster and an existing scheduler give identical values).
 
 A case that raises does not stop the others: its :class:`Outcome` holds the error text
 (exception type and message) and the other cases' values are kept. A worker that dies
-(e.g. a crashing FMU) is reported the same way.
+(e.g. a crashing FMU) is reported the same way, for every case of the task it was running.
 """
 from __future__ import annotations
 
 import contextlib
 import logging
+import math
 import os
 import sys
+import time
 import traceback
 from pathlib import Path
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
-from distributed import WorkerPlugin
-
 from cosim.errors import ConfigurationError
 
 SERIAL = "serial"
+LOCAL = "local"
 #: seconds to wait for an existing scheduler before giving up
 CONNECT_TIMEOUT_S = 10
+#: wall time to import Dask, start a LocalCluster, warm its workers up (first imports) and
+#: close it again, s. Measured here (2 workers, bench/bench_stability.py): 0.5-1.7 s to
+#: import distributed, 0.4-2.1 s to start, 0.3-1.6 s for the first tasks, 0.3-0.8 s to close.
+CLUSTER_START_S = 2.0
+#: scheduling, pickling and result transfer per task on a LocalCluster, s (measured here:
+#: 240 tasks of 15 ms took 4 ms each beyond their work on 2 workers)
+TASK_OVERHEAD_S = 0.004
+#: a cluster is chosen only when it is expected to take at most this share of the serial time
+MARGIN = 0.8
+#: cheap cases are sent in groups of about this much work per task, s
+TASK_WORK_S = 0.1
 
 
 @dataclass
@@ -80,14 +104,92 @@ def validate_scheduler(scheduler: str | None, workers: int | None) -> None:
     """Reject a malformed scheduler address or worker count before anything starts."""
     if workers is not None and not (isinstance(workers, int) and 1 <= workers <= 256):
         raise ConfigurationError(f"--workers {workers!r} is invalid; allowed: an integer 1..256")
-    if scheduler is None or scheduler == SERIAL:
+    if scheduler is None or scheduler in (SERIAL, LOCAL):
         return
     if "://" not in scheduler and ":" not in scheduler:
-        raise ConfigurationError(f"--scheduler {scheduler!r} is invalid; allowed: '{SERIAL}' or a Dask "
-                                 "scheduler address such as tcp://10.0.0.5:8786")
+        raise ConfigurationError(f"--scheduler {scheduler!r} is invalid; allowed: '{SERIAL}', '{LOCAL}' or a "
+                                 "Dask scheduler address such as tcp://10.0.0.5:8786")
 
 
+def summary(wheres: Sequence[str], names: Sequence[str] | None = None) -> str:
+    """One ``where`` for a study of several batches: each distinct one once, in order
+    (``names``: a label per batch, e.g. ``"Table II"``, written before its text)."""
+    names = names or [""] * len(wheres)
+    seen: dict[str, list[str]] = {}
+    for w, n in zip(wheres, names):
+        seen.setdefault(w, []).append(n)
+    return "; ".join((f"{', '.join(n for n in ns if n)}: " if any(ns) else "") + w for w, ns in seen.items())
+
+
+# ---- the choice ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Choice:
+    """Where a batch runs and why: ``parallel`` (on a cluster) or not, and the estimate behind it."""
+
+    parallel: bool
+    reason: str
+    case_s: float | None = None       # estimated cost of one case on one core, s
+
+
+def _fmt_s(t: float) -> str:
+    return f"{1e3 * t:.0f} ms" if t < 1 else f"{t:.1f} s"
+
+
+def choose(n_cases: int, case_s: float, workers: int, running: bool = False, how: str = "estimated") -> Choice:
+    """This process or a cluster, for ``n_cases`` cases of ``case_s`` seconds each.
+
+    Parameters
+    ----------
+    n_cases : int
+        Cases still to run.
+    case_s : float
+        Cost of one case on one core, s.
+    workers : int
+        Worker processes the cluster would have.
+    running : bool
+        A cluster is already up (no start-up to pay).
+    how : str
+        Where ``case_s`` comes from (for the reason text).
+
+    Returns
+    -------
+    Choice
+        ``parallel`` when the cluster's expected wall time (start-up unless ``running``, the
+        cases spread over the workers, :data:`TASK_OVERHEAD_S` per task) is at most
+        :data:`MARGIN` times the serial time ``n_cases * case_s``.
+    """
+    serial = n_cases * case_s
+    size = chunk_size(n_cases, case_s, workers)
+    tasks = math.ceil(n_cases / size)
+    cluster = (0.0 if running else CLUSTER_START_S) + math.ceil(tasks / workers) * size * case_s \
+        + tasks * TASK_OVERHEAD_S
+    parallel = workers > 1 and cluster <= MARGIN * serial
+    what = f"{n_cases} cases x {_fmt_s(case_s)} {how} = {_fmt_s(serial)} here"
+    other = f"about {_fmt_s(cluster)} on {'the running' if running else 'a new'} {workers}-worker cluster"
+    return Choice(parallel, f"auto: {what}, {other}", case_s)
+
+
+def chunk_size(n_cases: int, case_s: float | None, workers: int) -> int:
+    """Cases per task: about :data:`TASK_WORK_S` of work, and at least 4 tasks per worker."""
+    if not case_s or case_s >= TASK_WORK_S:
+        return 1
+    return max(1, min(math.ceil(TASK_WORK_S / case_s), n_cases // (4 * workers)))
+
+
+def estimate(fn: Callable, cases: Sequence) -> float | None:
+    """Mean cost of one case on one core, s, from ``fn.cost_s`` (a number or ``case -> s``), or None."""
+    cost = getattr(fn, "cost_s", None)
+    if cost is None:
+        return None
+    if not callable(cost):
+        return float(cost)
+    return sum(float(cost(c)) for c in cases) / len(cases)
+
+
+# ---- running ------------------------------------------------------------------------------
 def _worker_address() -> str:
+    if "distributed" not in sys.modules:      # Dask never loaded: certainly not a worker
+        return "this process"
     try:
         from distributed import get_worker
         return get_worker().address
@@ -105,28 +207,38 @@ def _guarded(fn: Callable, case) -> dict:
         return {"error": f"{type(exc).__name__}: {exc}{where}", "worker": _worker_address()}
 
 
+def _guarded_chunk(fn: Callable, cases: list) -> list[dict]:
+    """:func:`_guarded` over a group of cases (one task)."""
+    return [_guarded(fn, c) for c in cases]
+
+
 def _exit_without_teardown() -> None:
     sys.stdout.flush()
     sys.stderr.flush()
     os._exit(0)
 
 
-class _NoTeardown(WorkerPlugin):
+def _no_teardown_plugin():
     """Worker plugin: a worker process that ran pythonfmu 0.7.0 FMUs leaves with ``os._exit``.
 
     The FMUs' Python objects can corrupt the heap during interpreter teardown (the same
-    guard as the CLI's entry point); the worker has finished and reported by then.
+    guard as the CLI's entry point); the worker has finished and reported by then. Built
+    here so that importing this module does not import Dask.
     """
+    from distributed import WorkerPlugin
 
-    name = "rail-cosim-no-teardown"
+    class _NoTeardown(WorkerPlugin):
+        name = "rail-cosim-no-teardown"
 
-    def setup(self, worker):
-        import atexit
-        atexit.register(_exit_without_teardown)
+        def setup(self, worker):
+            import atexit
+            atexit.register(_exit_without_teardown)
+
+    return _NoTeardown()
 
 
 def _register(client) -> None:
-    plugin = _NoTeardown()
+    plugin = _no_teardown_plugin()
     if hasattr(client, "register_plugin"):
         client.register_plugin(plugin)
     else:  # older distributed
@@ -155,117 +267,190 @@ def _clean_sys_path():
         sys.path[:] = saved
 
 
-def _connect(scheduler: str | None, workers: int | None):
-    """(client, cluster or None, description); raises ConfigurationError if unreachable."""
+def _start_local(workers: int):
+    """(client, cluster, description) of a new LocalCluster."""
     import dask
     from dask.distributed import Client, LocalCluster
-    if scheduler is None:
-        n = workers or default_workers()
-        # Dask's statistical profiler samples every task thread each 10 ms: measurable on
-        # pure-Python cases like ours, and nobody reads it here (no dashboard is shown).
-        with _clean_sys_path(), dask.config.set({"distributed.worker.profile.enabled": False}):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0", silence_logs=logging.ERROR)   # any free port
-        return Client(cluster), cluster, f"LocalCluster with {n} worker processes"
+    # Dask's statistical profiler samples every task thread each 10 ms: measurable on
+    # pure-Python cases like ours, and nobody reads it here (no dashboard is shown).
+    with _clean_sys_path(), dask.config.set({"distributed.worker.profile.enabled": False}):
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.ERROR)   # any free port
+    client = Client(cluster)
+    _register(client)
+    return client, cluster, f"LocalCluster with {workers} worker processes"
+
+
+def _connect(scheduler: str):
+    """(client, None, description) of an existing scheduler; ConfigurationError if unreachable."""
+    from dask.distributed import Client
     try:
         client = Client(scheduler, timeout=f"{CONNECT_TIMEOUT_S}s")
     except (OSError, TimeoutError, ValueError) as exc:
         raise ConfigurationError(f"--scheduler {scheduler}: cannot reach the Dask scheduler ({exc}); allowed: "
-                                 f"the address of a running scheduler (e.g. tcp://host:8786) or '{SERIAL}'") from None
+                                 f"the address of a running scheduler (e.g. tcp://host:8786), '{LOCAL}' "
+                                 f"or '{SERIAL}'") from None
+    _register(client)
     n = len(client.scheduler_info().get("workers", {}))
     return client, None, f"Dask scheduler {scheduler} with {n} workers"
 
 
-def _serial(fn, cases, labels, progress) -> Report:
-    rep = Report(where="serial, in this process")
-    for i, (case, label) in enumerate(zip(cases, labels)):
-        r = _guarded(fn, case)
-        rep.outcomes.append(Outcome(i, label, r.get("value"), r.get("error"), r["worker"]))
-        if progress:
-            progress(1)
-    return rep
+class _Session:
+    """The open choice: scheduler mode, worker count, and the cluster once one is up."""
+
+    def __init__(self, scheduler: str | None, workers: int | None):
+        self.scheduler = scheduler
+        self.workers = workers or default_workers()
+        self.client = self.cluster = None
+        self.location = ""
+        if scheduler not in (None, SERIAL, LOCAL):    # an address: connect now, fail before any case
+            self.client, _, self.location = _connect(scheduler)
+
+    def client_for_batch(self):
+        if self.client is None:
+            self.client, self.cluster, self.location = _start_local(self.workers)
+        return self.client
+
+    def close(self) -> None:
+        if self.client is not None:
+            self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+        self.client = self.cluster = None
 
 
-_SESSION: dict = {}
+_OPEN: list[_Session] = []
 
 
 @contextlib.contextmanager
 def session(scheduler: str | None = None, workers: int | None = None):
-    """Keep one cluster connection for several studies (``run_cases`` inside reuse it).
+    """Keep one choice (and its cluster, once started) for every ``run_cases`` inside.
 
-    A study made of many small batches (seed 000: 13 sweeps) then starts its workers once.
+    Parameters
+    ----------
+    scheduler, workers :
+        As :func:`run_cases`. With ``scheduler=None`` no cluster starts until a batch is
+        worth one; it then serves the rest of the session. Inside an open session a nested
+        one (and each ``run_cases``'s own ``scheduler``/``workers``) defers to it.
     """
     validate_scheduler(scheduler, workers)
-    if _SESSION:
+    if _OPEN:
         yield
         return
-    if scheduler == SERIAL:
-        _SESSION.update(serial=True)
-        try:
-            yield
-        finally:
-            _SESSION.clear()
-        return
-    client, cluster, where = _connect(scheduler, workers)
+    sess = _Session(scheduler, workers)
+    _OPEN.append(sess)
     try:
-        _register(client)
-        _SESSION.update(client=client, where=where)
         yield
     finally:
-        _SESSION.clear()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        _OPEN.clear()
+        sess.close()
 
 
-def _distributed(fn, cases, labels, progress, scheduler, workers) -> Report:
-    with session(scheduler, workers):     # the open one, or one for these cases only
-        return _submit(_SESSION["client"], _SESSION["where"], fn, cases, labels, progress)
-
-
-def _submit(client, where, fn, cases, labels, progress) -> Report:
-    from dask.distributed import as_completed
-    # pure=False: identical cases are still run (and keys stay unique per study)
-    futures = client.map(_guarded, [fn] * len(cases), cases, pure=False)
-    index = {f.key: i for i, f in enumerate(futures)}
-    outcomes: list[Outcome | None] = [None] * len(cases)
-    for fut in as_completed(futures):
-        i = index[fut.key]
-        try:
-            r = fut.result()
-        except Exception as exc:  # noqa: BLE001 -- a worker died or the task was lost
-            r = {"error": f"{type(exc).__name__}: {exc} (the worker running this case failed)"}
-        outcomes[i] = Outcome(i, labels[i], r.get("value"), r.get("error"), r.get("worker", "lost"))
+def _serial(fn, cases, labels, progress, first: int = 0) -> list[Outcome]:
+    out = []
+    for i, (case, label) in enumerate(zip(cases, labels), start=first):
+        r = _guarded(fn, case)
+        out.append(Outcome(i, label, r.get("value"), r.get("error"), r["worker"]))
         if progress:
             progress(1)
-    return Report(outcomes=outcomes, where=where)
+    return out
+
+
+def _submit(client, fn, cases, labels, progress, size: int, first: int = 0) -> list[Outcome]:
+    from dask.distributed import as_completed
+    groups = [list(range(k, min(k + size, len(cases)))) for k in range(0, len(cases), size)]
+    # pure=False: identical cases are still run (and keys stay unique per study)
+    futures = client.map(_guarded_chunk, [fn] * len(groups), [[cases[i] for i in g] for g in groups], pure=False)
+    index = {f.key: g for f, g in zip(futures, groups)}
+    outcomes: list[Outcome | None] = [None] * len(cases)
+    for fut in as_completed(futures):
+        group = index[fut.key]
+        try:
+            results = fut.result()
+        except Exception as exc:  # noqa: BLE001 -- a worker died or the task was lost
+            lost = {"error": f"{type(exc).__name__}: {exc} (the worker running this case failed)", "worker": "lost"}
+            results = [lost] * len(group)
+        for i, r in zip(group, results):
+            outcomes[i] = Outcome(first + i, labels[i], r.get("value"), r.get("error"), r.get("worker", "lost"))
+            if progress:
+                progress(1)
+    return outcomes
+
+
+def _measure_first(fn, cases, labels, progress) -> tuple[Outcome, float]:
+    t0 = time.perf_counter()
+    first = _serial(fn, cases[:1], labels[:1], progress)[0]
+    return first, time.perf_counter() - t0
+
+
+def _auto(sess: _Session, fn, cases, labels, progress) -> Report:
+    if sess.workers == 1:
+        return Report(_serial(fn, cases, labels, progress),
+                      where="serial, in this process (one worker: a cluster would only add its start-up)")
+    done, how, case_s = [], "estimated", estimate(fn, cases)
+    if case_s is None:       # no estimate for this kind of case: measure the first one, here
+        first, case_s = _measure_first(fn, cases, labels, progress)
+        done, how = [first], "measured (first case)"
+    rest, rest_labels = cases[len(done):], labels[len(done):]
+    choice = choose(len(rest), case_s, sess.workers, running=sess.client is not None, how=how) if rest else \
+        Choice(False, f"auto: one case, {_fmt_s(case_s)} {how}", case_s)
+    if not choice.parallel:
+        return Report(done + _serial(fn, rest, rest_labels, progress, len(done)),
+                      where=f"serial, in this process ({choice.reason})")
+    client = sess.client_for_batch()
+    size = chunk_size(len(rest), case_s, sess.workers)
+    return Report(done + _submit(client, fn, rest, rest_labels, progress, size, len(done)),
+                  where=f"{sess.location} ({choice.reason})")
+
+
+def _in_session(sess: _Session, fn, cases, labels, progress) -> Report:
+    if sess.scheduler == SERIAL:
+        return Report(_serial(fn, cases, labels, progress), where="serial, in this process (--scheduler serial)")
+    if sess.scheduler is None:
+        return _auto(sess, fn, cases, labels, progress)
+    case_s = estimate(fn, cases)
+    client = sess.client_for_batch()
+    why = "--scheduler local" if sess.scheduler == LOCAL else "--scheduler"
+    size = chunk_size(len(cases), case_s, sess.workers)
+    return Report(_submit(client, fn, cases, labels, progress, size), where=f"{sess.location} ({why})")
 
 
 def run_cases(fn: Callable, cases: Sequence, *, labels: Sequence[str] | None = None,
               scheduler: str | None = None, workers: int | None = None, progress=None) -> Report:
-    """Run ``fn(case)`` for every case; return the outcomes in case order.
+    """Run ``fn(case)`` for every case where it is cheapest; return the outcomes in case order.
 
     Parameters
     ----------
     fn : callable
-        A top-level (picklable) function of one case returning plain data.
+        A top-level (picklable) function of one case returning plain data. Its optional
+        attribute ``cost_s`` (seconds on one core: a number, or a function of the case)
+        lets the choice be made before any case runs.
     cases : sequence
         Picklable case descriptions (dicts or dataclasses).
     labels : sequence of str, optional
         Human-readable case names for failure reports (default ``case <i>``).
     scheduler : str, optional
-        None: a LocalCluster on this machine; ``"serial"``: this process; else the address
-        of an existing Dask scheduler.
+        None: this process or a LocalCluster, whichever is cheaper for the batch
+        (:func:`choose`); ``"local"``: a LocalCluster; ``"serial"``: this process; else the
+        address of an existing Dask scheduler. An open :func:`session` overrides it.
     workers : int, optional
         Worker processes of the LocalCluster (default: the number of cores).
     progress : callable, optional
         Called with 1 after each finished case (e.g. ``tqdm.update``).
+
+    Returns
+    -------
+    Report
+        The outcomes and ``where`` (place and reason, e.g. ``"serial, in this process
+        (auto: 20 cases x 12 ms estimated = 240 ms here, about 2.1 s on a new 2-worker
+        cluster)"``).
     """
     validate_scheduler(scheduler, workers)
     cases = list(cases)
     labels = list(labels) if labels is not None else [f"case {i}" for i in range(len(cases))]
     if not cases:
         return Report(where="no cases")
-    if scheduler == SERIAL or _SESSION.get("serial"):     # an open session wins
-        return _serial(fn, cases, labels, progress)
-    return _distributed(fn, cases, labels, progress, scheduler, workers)
+    if not _OPEN:
+        with session(scheduler, workers):
+            return _in_session(_OPEN[0], fn, cases, labels, progress)
+    return _in_session(_OPEN[0], fn, cases, labels, progress)

@@ -111,6 +111,15 @@ def limit_cycle_case(case: LimitCycleCase) -> dict:
             "persists": c["persists"], "frequency_hz": c["frequency_hz"], "diverged": None, "stop_s": stop}
 
 
+def _case_cost(case: LimitCycleCase) -> float:
+    """Estimated seconds on one core (for the engine's choice); the first run's length."""
+    from cosim.studies.ride import LOAD_COST_S, STEP_COST_S
+    return LOAD_COST_S + case.stop / case.step * STEP_COST_S["cosim"]
+
+
+limit_cycle_case.cost_s = _case_cost
+
+
 def _flange_clearance() -> float:
     from cosim.fmi.vehicle_slaves import _contact_defaults
     return float(_contact_defaults().delta)
@@ -203,28 +212,30 @@ def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float = 100.0, 
         cases = [replace(base, speed_kmh=float(v)) for v in grid]
         if small_offset is not None:
             cases += [replace(base, speed_kmh=float(v), offset=small_offset, start="small") for v in grid]
-        runs, failures = _run(cases, progress)
+        runs, failures, wheres = _run(cases, progress, [])
         bracket = _bracket(runs)
         rounds = 0
         while bracket and bracket[1] - bracket[0] > tol_kmh and rounds < max_rounds:
             k = 1 if scheduler == engine.SERIAL else (workers or engine.default_workers())
             inner = np.linspace(bracket[0], bracket[1], k + 2)[1:-1]
-            new, fail = _run([replace(base, speed_kmh=float(v)) for v in inner], progress)
+            new, fail, _ = _run([replace(base, speed_kmh=float(v)) for v in inner], progress, wheres)
             runs += new
             failures += fail
             bracket = _bracket(runs)
             rounds += 1
     result = _result(ssp, contact, runs, failures, bracket, linear, removed, v_lo, v_hi, offset, small_offset, signal)
     result.update(window_s=window_s, stop_s=stop, max_stop_s=max_stop,
-                  linear_critical_frequency_hz=cs.frequency_hz)
+                  linear_critical_frequency_hz=cs.frequency_hz, where=engine.summary(wheres))
     if out is not None:
         result.update(_write(Path(out), result))
     return result
 
 
-def _run(cases, progress):
+def _run(cases, progress, wheres: list):
+    """Values and failures of one round of runs; its ``where`` is appended to ``wheres``."""
     rep = engine.run_cases(limit_cycle_case, cases, labels=[c.label() for c in cases], progress=progress)
-    return [o.value for o in rep.outcomes if o.ok], rep.failures
+    wheres.append(rep.where)
+    return [o.value for o in rep.outcomes if o.ok], rep.failures, wheres
 
 
 def _bracket(runs) -> tuple[float, float] | None:

@@ -164,6 +164,21 @@ def ride_case(case: RideCase) -> dict:
     return out
 
 
+#: cost of one macro step on one core, s, for the engine's choice: the metro co-simulation
+#: (measured here 0.17-0.26 ms, bench/bench_cosim.py) and the monolithic model stepped at a
+#: tenth of it (0.6-0.7 ms); and of loading a system's FMUs (or building the model), s
+STEP_COST_S = {"cosim": 2.5e-4, "monolithic": 7e-4}
+LOAD_COST_S = 0.3
+
+
+def _case_cost(case: RideCase) -> float:
+    """Estimated seconds on one core of one case."""
+    return LOAD_COST_S + case.stop / case.step * STEP_COST_S.get(case.engine, 1e-3)
+
+
+ride_case.cost_s = _case_cost
+
+
 def ride_study(speeds, *, engine: str = "cosim", ssp="dist/MetroVehicle.ssp", track_class: int = 5,
                seed: int = 1, stop: float = 10.0, step: float = 1e-3, out=None,
                scheduler=None, workers=None, progress=None) -> dict:

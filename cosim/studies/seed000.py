@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.studies.sweeps import SEED000_SWEEPS, sweep
+from cosim.studies.engine import summary
+from cosim.studies.sweeps import SEED000_SWEEPS, sweep, sweeps
 
 #: Seed 000 Table II: K_my (N/m), critical speed of the paper's model, of SIMPACK (km/h)
 TABLE_II = [
@@ -82,14 +83,19 @@ def _describe(t: dict) -> str:
 
 def table_ii(workers=None, progress=None) -> list[dict]:
     """Critical speed for Table II's K_my values: paper model, SIMPACK, ours, deviations."""
+    return _table_ii(workers, progress)[0]
+
+
+def _table_ii(workers=None, progress=None) -> tuple[list[dict], str]:
     ks = [row[0] for row in TABLE_II]
-    ours = sweep("power-bogie", "K_my", ks, workers=workers, progress=progress)["critical_speed_kmh"]
+    res = sweep("power-bogie", "K_my", ks, workers=workers, progress=progress)
+    ours = res["critical_speed_kmh"]
     out = []
     for (k, paper, simpack), v in zip(TABLE_II, ours):
         out.append({"K_my": k, "paper_kmh": paper, "simpack_kmh": simpack, "ours_kmh": v,
                     "dev_vs_paper_pct": None if v is None else 100 * (v - paper) / paper,
                     "dev_vs_simpack_pct": None if v is None else 100 * (v - simpack) / simpack})
-    return out
+    return out, res["where"]
 
 
 def table_ii_markdown(rows) -> str:
@@ -121,21 +127,18 @@ def claims_markdown(rows) -> str:
     return "\n".join(lines)
 
 
-def run_sweeps(n_values: int = 20, workers=None, progress=None) -> dict:
-    """The 12 sweeps of Figs. 3-8, ``n_values`` log-spaced values each."""
-    out = {}
-    for param, (lo, hi) in SEED000_SWEEPS.items():
-        out[param] = sweep("power-bogie", param, np.geomspace(lo, hi, n_values).tolist(), workers=workers)
-        if progress:
-            progress.update(1)
-    return out
+def run_sweeps(n_values: int = 20, workers=None, progress=None, scheduler=None) -> dict:
+    """The 12 sweeps of Figs. 3-8, ``n_values`` log-spaced values each, as one batch of cases."""
+    values = {param: np.geomspace(lo, hi, n_values).tolist() for param, (lo, hi) in SEED000_SWEEPS.items()}
+    bar = (lambda k: progress.update(k / n_values)) if progress else None    # one unit per parameter
+    return sweeps("power-bogie", values, workers=workers, progress=bar, scheduler=scheduler)
 
 
 def reproduce(out_dir: Path, n_values: int = 20, workers=None, progress=None, scheduler=None) -> dict:
     """Write Table II, Figs. 3-8 and the claims table into ``out_dir``; return them.
 
-    All 13 batches of cases (Table II and 12 sweeps) share one Dask cluster (``scheduler``,
-    ``workers`` as :func:`cosim.studies.engine.run_cases`).
+    Both batches of cases (Table II, the 12 sweeps) share one choice of where they run
+    (``scheduler``, ``workers`` as :func:`cosim.studies.engine.run_cases`): at most one cluster.
     """
     from cosim.studies.engine import session
 
@@ -150,19 +153,19 @@ def _reproduce(out_dir: Path, n_values: int, workers, progress) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     if progress is not None:
         progress.reset(total=len(SEED000_SWEEPS) + 1)
-    rows = table_ii(workers)
+    rows, rows_where = _table_ii(workers)
     if progress:
         progress.update(1)
-    sweeps = run_sweeps(n_values, workers, progress)
-    cl = claims(sweeps)
+    swept = run_sweeps(n_values, workers, progress)
+    cl = claims(swept)
     figs = {}
     for fig, (pa, pb) in FIGURES.items():
-        figs[fig] = str(two_panel(sweeps[pa], sweeps[pb], out_dir / f"fig{fig}.png", f"Seed 000 Fig. {fig} (our model)"))
-    sweep_grid(list(sweeps.values()), out_dir / "sweeps.png", "Power bogie: linear critical speed, 12 parameters")
+        figs[fig] = str(two_panel(swept[pa], swept[pb], out_dir / f"fig{fig}.png", f"Seed 000 Fig. {fig} (our model)"))
+    sweep_grid(list(swept.values()), out_dir / "sweeps.png", "Power bogie: linear critical speed, 12 parameters")
     md_t2, md_cl = table_ii_markdown(rows), claims_markdown(cl)
     (out_dir / "table_ii.md").write_text(md_t2 + "\n")
     (out_dir / "claims.md").write_text(md_cl + "\n")
     result = {"table_ii": rows, "table_ii_markdown": md_t2, "claims": cl, "claims_markdown": md_cl,
-              "sweeps": sweeps, "figures": figs}
+              "sweeps": swept, "figures": figs, "where": summary([rows_where, next(iter(swept.values()))["where"]], ["Table II", "sweeps"])}
     (out_dir / "seed000.json").write_text(json.dumps(result, indent=2, default=float))
     return result

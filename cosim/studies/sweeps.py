@@ -1,11 +1,12 @@
 """Parameter sweeps and two-parameter maps of the linear critical speed.
 
 Each case is independent (one parameter set, one critical-speed search), so cases go
-through :mod:`cosim.studies.engine` (a Dask LocalCluster by default, one single-threaded
-worker per core, BLAS pinned to one thread by Dask's worker environment).
+through :mod:`cosim.studies.engine`, which runs them here or on a cluster, whichever is
+cheaper for the batch (a case costs about 10-20 ms: :data:`CASE_COST_S`).
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -29,6 +30,17 @@ SEED000_SWEEPS = {
 SEARCH_KMH = {"metro": (5.0, 600.0), "power-bogie": (50.0, 1000.0)}
 
 
+#: cost of one critical-speed search on one core, s (measured here with bench/bench_stability.py:
+#: 12-16 ms for the power bogie, 2-3 x that for the 31-DOF metro model); for the engine's choice
+CASE_COST_S = {"metro": 0.04, "power-bogie": 0.015}
+
+
+@functools.lru_cache(maxsize=None)
+def _base_set(vehicle: str):
+    """The built-in parameter set, read once per process (the TOML parse was a fifth of a case)."""
+    return _params.load(vehicle)
+
+
 @dataclass(frozen=True)
 class Case:
     """One linear critical-speed search (picklable: it travels to a Dask worker)."""
@@ -40,7 +52,9 @@ class Case:
         return ", ".join(f"{k}={v}" for k, v in self.overrides.items()) or "parameter set"
 
     def run(self) -> dict:
-        pset = _params.load(self.vehicle, overrides=self.overrides)
+        pset = _base_set(self.vehicle)
+        if self.overrides:                  # as params.load(vehicle, overrides=...) does
+            pset = pset.with_values(self.overrides, origin="--set")
         lo, hi = SEARCH_KMH[self.vehicle]
         cs = critical_speed(build_model(pset), lo, hi)
         return {"critical_speed_kmh": cs.speed_kmh,
@@ -50,6 +64,9 @@ class Case:
 
 def _run(case: Case) -> dict:
     return case.run()
+
+
+_run.cost_s = lambda case: CASE_COST_S.get(case.vehicle, 0.04)
 
 
 def run_cases(cases, workers: int | None = None, progress=None, scheduler=None):
@@ -82,20 +99,47 @@ def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progre
     Returns
     -------
     dict
-        ``param``, ``values``, ``critical_speed_kmh`` (list, same order), ``modes``.
+        ``param``, ``unit``, ``values``, ``critical_speed_kmh`` (list, same order),
+        ``hunting_frequency_hz``, ``critical_mode``, ``failures`` and ``where`` (the engine's
+        choice, :func:`cosim.studies.engine.run_cases`).
+    """
+    return sweeps(vehicle, {param: values}, overrides, workers, progress, scheduler)[param]
+
+
+def sweeps(vehicle: str, values: dict, overrides=None, workers=None, progress=None, scheduler=None) -> dict:
+    """Several one-parameter sweeps as ONE batch of cases (one choice of where, one cluster at most).
+
+    Parameters
+    ----------
+    values : dict
+        ``{param: values}``; every value is validated before any case runs.
+    vehicle, overrides, workers, progress, scheduler :
+        As :func:`sweep`.
+
+    Returns
+    -------
+    dict
+        ``{param: the result of sweep(vehicle, param, values[param])}``, in the order of ``values``.
     """
     base = dict(overrides or {})
     pset = _params.load(vehicle, overrides=base)
-    for v in values:  # validate every value first: bad input fails before any work
-        pset.with_values({param: v}, origin=f"--values ({param})")
-    cases = [Case(vehicle, {**base, param: v}) for v in values]
+    cases, spans = [], {}
+    for param, vals in values.items():
+        for v in vals:  # validate every value first: bad input fails before any work
+            pset.with_values({param: v}, origin=f"--values ({param})")
+        spans[param] = (len(cases), len(cases) + len(vals))
+        cases += [Case(vehicle, {**base, param: v}) for v in vals]
     rep = run_cases(cases, workers, progress, scheduler)
     res = _values(rep)
-    return {"param": param, "unit": pset.meta(param).unit, "values": [float(v) for v in values],
-            "failures": rep.failures,
-            "critical_speed_kmh": [r["critical_speed_kmh"] for r in res],
-            "hunting_frequency_hz": [r["hunting_frequency_hz"] for r in res],
-            "critical_mode": [r["critical_mode"] for r in res]}
+    out = {}
+    for param, (a, b) in spans.items():
+        failures = [{**f, "case": f["case"] - a} for f in rep.failures if a <= f["case"] < b]
+        out[param] = {"param": param, "unit": pset.meta(param).unit, "values": [float(v) for v in values[param]],
+                      "failures": failures, "where": rep.where,
+                      "critical_speed_kmh": [r["critical_speed_kmh"] for r in res[a:b]],
+                      "hunting_frequency_hz": [r["hunting_frequency_hz"] for r in res[a:b]],
+                      "critical_mode": [r["critical_mode"] for r in res[a:b]]}
+    return out
 
 
 def parse_axis(text: str, option: str) -> tuple[str, float, float, int]:

@@ -36,10 +36,14 @@ def test_reproduce_writes_every_figure_and_table(tmp_path):
     assert len(res["claims"]) == 12 and len(res["sweeps"]) == 12
     assert (tmp_path / "claims.md").read_text().count("\n") == 14
     assert all(len(s["critical_speed_kmh"]) == 4 for s in res["sweeps"].values())
+    # 8 + 48 searches of ~15 ms: both batches cheaper here than on a new cluster
+    assert res["where"].startswith("Table II: serial, in this process (auto: 8 cases"), res["where"]
+    assert "; sweeps: serial, in this process (auto: 48 cases" in res["where"]
 
 
 def test_parallel_and_serial_sweeps_are_identical():
     vals = [1e5, 5e5, 2e6]
-    a = sweep("power-bogie", "K_p", vals, workers=2)
+    a = sweep("power-bogie", "K_p", vals, workers=2, scheduler="local")
     b = sweep("power-bogie", "K_p", vals, scheduler="serial")
+    assert a.pop("where").startswith("LocalCluster") and b.pop("where").startswith("serial")
     assert a == b

@@ -40,6 +40,7 @@ def test_sweep_json_keys_and_order(capsys):
     res = json.loads(out)
     assert rc == 0 and res["param"] == "K_p" and res["values"] == [1e5, 3e5, 1e7]
     assert len(res["critical_speed_kmh"]) == 3
+    assert res["where"].startswith("serial, in this process (auto: 3 cases x ")    # no cluster for 3 searches
     # each entry equals a separate stability run with that value
     _, out1, _ = run(capsys, "stability", "--vehicle", "power-bogie", "--json", "--set", "K_p=3e5")
     assert res["critical_speed_kmh"][1] == pytest.approx(json.loads(out1)["critical_speed_kmh"], abs=1e-9)
