@@ -17,7 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 SOURCES = HERE / "fmu_sources"
 FMUS = ["CarBody", "TrailerBogie", "PowerBogie", "KalkerContact", "FlangeContact", "SaturatedContact",
-        "TrackIrregularity"]
+        "TrackIrregularity", "Coupler"]
 
 
 def parse(argv=None):

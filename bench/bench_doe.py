@@ -2,21 +2,23 @@
 
 The design of experiments of seed 001 (3 factors C_sy, K_sy, K_cpy at two levels = 8 tests,
 at 15, 50 and 90 km/h, 10 s each on FRA class 5 track: 24 co-simulations of the metro
-system, 8 FMUs each) is run twice in ONE process, side by side:
+system, 8 FMUs each) is run in ONE process, side by side, ``--repeat`` times interleaved:
 
 1. serially in this process (``--scheduler serial``: no Dask at all);
-2. on a Dask LocalCluster with 2 single-threaded worker processes (the default of every study),
+2. where the engine chooses with ``--workers 2`` (for this batch: a 2-worker LocalCluster),
    cluster start-up included in the wall time.
 
-Printed: both wall times, the speed-up (target >= 1.7 on 2 cores) and a check that both
-runs gave identical Table 3 responses (deterministic seeds: scheduling must not matter).
-``--order parallel-first`` swaps the order (the machine is noisy; the first run also pays
-for warm caches). ``--stop``/``--speeds`` shrink the study for a quick look.
+Printed: the median wall times with the load average beside them (the machine may be shared),
+the speed-up (target >= 1.8 on 2 cores), what the parallel run lost against half the serial
+time (start-up, imbalance, transfer), the engine's reason, and a check that both runs gave
+identical Table 3 responses (deterministic seeds: scheduling must not matter).
+``--stop``/``--speeds`` shrink the study for a quick look.
 """
 from __future__ import annotations
 
 import argparse
 import os
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -32,32 +34,41 @@ def _run(ssp, scheduler, workers, stop, speeds):
     return time.perf_counter() - t0, res
 
 
+def _load() -> str:
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--ssp", default=str(ROOT / "dist" / "MetroVehicle.ssp"))
     ap.add_argument("--stop", type=float, default=10.0)
     ap.add_argument("--speeds", default="15,50,90")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--order", choices=["serial-first", "parallel-first"], default="serial-first")
+    ap.add_argument("--repeat", type=int, default=1, help="interleaved repetitions (medians are printed)")
     args = ap.parse_args(argv)
     if not Path(args.ssp).exists():
         print(f"error: {args.ssp} does not exist; run `python build_fmus.py` first", file=sys.stderr)
         return 2
     speeds = [float(v) for v in args.speeds.split(",")]
     n = 8 * len(speeds)
-    runs = [("serial", "serial", None), (f"Dask LocalCluster, {args.workers} workers", None, args.workers)]
-    if args.order == "parallel-first":
-        runs.reverse()
-    out = {}
-    for name, scheduler, workers in runs:
-        wall, res = _run(args.ssp, scheduler, workers, args.stop, speeds)
-        out[name] = (wall, res)
-        print(f"{name:<32s} {n} co-simulations of {args.stop:g} s: {wall:7.1f} s wall "
-              f"({wall / n:.2f} s per case), failures: {len(res['failures'])}", flush=True)
-    (ws, rs), (wp, rp) = out["serial"], out[f"Dask LocalCluster, {args.workers} workers"]
+    walls = {"serial": [], "auto": []}
+    results = {}
+    for k in range(args.repeat):
+        order = ("serial", "auto") if k % 2 == 0 else ("auto", "serial")   # first run pays for cold caches
+        for name in order:
+            wall, res = _run(args.ssp, "serial" if name == "serial" else None, args.workers, args.stop, speeds)
+            walls[name].append(wall)
+            results[name] = res
+            print(f"  run {k + 1} {name:<6s} {wall:6.1f} s ({_load()}), failures: {len(res['failures'])}", flush=True)
+    ws, wp = statistics.median(walls["serial"]), statistics.median(walls["auto"])
+    rs, rp = results["serial"], results["auto"]
     same = [t["responses"] for t in rs["tests"]] == [t["responses"] for t in rp["tests"]]
-    print(f"speed-up serial / Dask: {ws / wp:.2f} (target >= 1.7 on {os.cpu_count()} cores)")
-    print(f"identical Table 3 responses however scheduled: {same}")
+    print(f"{n} co-simulations of {args.stop:g} s, median of {args.repeat} ({_load()}):")
+    print(f"  serial {ws:6.1f} s ({ws / n:.2f} s per case) | engine's choice, {args.workers} workers {wp:6.1f} s | "
+          f"speed-up {ws / wp:.2f} (target >= 1.8 on {os.cpu_count()} cores)")
+    print(f"  lost against serial / {args.workers}: {wp - ws / args.workers:5.1f} s (start-up, imbalance, transfer)")
+    print(f"  chosen: {rp['where']}")
+    print(f"  identical Table 3 responses however scheduled: {same}")
     print(rp["table3_markdown"])
     return 0 if same else 1
 

@@ -1,14 +1,24 @@
 """Side-by-side timings of the linear stability analysis (run: python bench/bench_stability.py).
 
-Prints, measured in one run on this machine:
+Prints, measured on this machine (medians of ``--repeat`` interleaved runs, with the load
+average beside them: the machine may be shared):
+
 1. time of one critical-speed search / time of one eigenvalue computation of the same
    system, per vehicle (target: at most 40);
-2. wall time of the full seed 000 sweep (12 parameters x 20 values) on 2 workers, next to
-   the same sweep on 1 worker (the ratio is the parallel speed-up).
+2. wall time of the full seed 000 sweep (12 parameters x 20 values, one batch) where the
+   engine chooses (``workers=2``), next to the same batch forced serial and forced onto a
+   2-worker LocalCluster (start-up included); target: at most 3 s;
+3. wall time of ``rail-cosim sweep`` of 20 values (a new interpreter), next to the eigenvalue
+   work alone (the same 20 searches in this process) and a bare interpreter start; target:
+   at most 2 x (work + interpreter start).
 """
 from __future__ import annotations
 
 import argparse
+import os
+import statistics
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -19,6 +29,13 @@ from cosim.reference.stability import critical_speed, eigenvalues
 from cosim.studies.seed000 import run_sweeps
 from cosim.studies.sweeps import SEARCH_KMH
 
+CLI_SWEEP = ["sweep", "--vehicle", "power-bogie", "--param", "K_my", "--json", "--workers", "2",
+             "--values", ",".join(f"{v:.6g}" for v in np.geomspace(1e4, 5e5, 20))]
+
+
+def _load() -> str:
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
 
 def _best(fn, repeat):
     times = []
@@ -27,6 +44,12 @@ def _best(fn, repeat):
         fn()
         times.append(time.perf_counter() - t)
     return min(times)
+
+
+def _wall(fn) -> float:
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
 
 
 def ratio(vehicle: str, repeat: int = 5) -> None:
@@ -40,20 +63,47 @@ def ratio(vehicle: str, repeat: int = 5) -> None:
           f"({cs.evaluations} eigen-solves)   ratio {t_cs / t_eig:5.1f}  (target <= 40)")
 
 
-def sweep_wall(n_values: int) -> None:
-    t2 = _best(lambda: run_sweeps(n_values, workers=2), 1)
-    t1 = _best(lambda: run_sweeps(n_values, workers=1), 1)
-    cases = 12 * n_values
-    print(f"seed 000 sweep, 12 x {n_values} = {cases} critical speeds: 2 workers {t2:6.1f} s, "
-          f"1 worker {t1:6.1f} s, speed-up {t1 / t2:4.2f}")
+def sweep_wall(n_values: int, repeat: int) -> None:
+    runs = {"auto": [], "serial": [], "local": []}
+    where = ""
+    for _ in range(repeat):     # interleaved: a change of load hits every variant alike
+        for name in runs:
+            t0 = time.perf_counter()
+            res = run_sweeps(n_values, workers=2, scheduler=None if name == "auto" else name)
+            runs[name].append(time.perf_counter() - t0)
+            where = res["K_my"]["where"] if name == "auto" else where
+    med = {k: statistics.median(v) for k, v in runs.items()}
+    print(f"seed 000 sweep, 12 x {n_values} = {12 * n_values} critical speeds (median of {repeat}; {_load()}):")
+    print(f"  engine's choice {med['auto']:5.2f} s (target <= 3 s) | serial {med['serial']:5.2f} s | "
+          f"2-worker LocalCluster incl. start-up {med['local']:5.2f} s")
+    print(f"  chosen: {where}")
+
+
+def cli_sweep(repeat: int) -> None:
+    values = [float(v) for v in CLI_SWEEP[-1].split(",")]
+    model_work, start, cli = [], [], []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        for v in values:
+            critical_speed(build_model(params.load("power-bogie", overrides={"K_my": v})), *SEARCH_KMH["power-bogie"])
+        model_work.append(time.perf_counter() - t0)
+        start.append(_wall(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True)))
+        cli.append(_wall(lambda: subprocess.run([sys.executable, "-m", "cosim", *CLI_SWEEP], check=True,
+                                                stdout=subprocess.DEVNULL)))
+    w, s, c = (statistics.median(x) for x in (model_work, start, cli))
+    print(f"rail-cosim sweep of 20 values (median of {repeat}; {_load()}):")
+    print(f"  command {c:5.2f} s | eigenvalue work {w:5.2f} s + interpreter start {s:5.2f} s = {w + s:5.2f} s | "
+          f"ratio {c / (w + s):4.2f} (target <= 2)")
 
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
     ap.add_argument("--values", type=int, default=20, help="values per swept parameter")
+    ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions of the sweep timings")
     ap.add_argument("--skip-sweep", action="store_true")
     a = ap.parse_args()
     for vehicle in ("metro", "power-bogie"):
         ratio(vehicle)
     if not a.skip_sweep:
-        sweep_wall(a.values)
+        sweep_wall(a.values, a.repeat)
+        cli_sweep(a.repeat)

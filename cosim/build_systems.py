@@ -6,7 +6,7 @@ from pathlib import Path
 from cosim import params as _params
 from cosim.fmi.ssp import write_ssp
 from cosim.fmi.vehicle_slaves import CONTACT_FIELDS, LAW_FIELDS
-from cosim.systems import CONTACT_FMU, metro_topology, power_bogie_topology
+from cosim.systems import CONTACT_FMU, car_instance, coupler_instance, metro_topology, power_bogie_topology, train_topology
 
 V_METRO = 90 / 3.6       # m/s, default speed bound in the SSP (the runner overrides it)
 V_POWER = 200 / 3.6
@@ -90,3 +90,44 @@ def write_systems(out: Path, contact: str = "kalker") -> list[Path]:
     out = Path(out)
     return [write_system(out / "MetroVehicle.ssp", out, "metro", contact),
             write_system(out / "PowerBogie.ssp", out, "power-bogie", contact)]
+
+
+def train_bindings(n_cars: int, contact: str, coupler: dict | None = None, pset=None) -> dict:
+    """Bindings of :func:`cosim.systems.train_topology`: each car as MetroVehicle's, its track
+    shifted back by the car spacing (the same rails, reached later), and the couplers'."""
+    from cosim.physics.coupler import CouplerParams
+    cp = CouplerParams(**(coupler or {}))
+    spacing = cp.L_front + cp.L_rear            # m, between neighbouring car body centres
+    car = metro_bindings(contact, pset)
+    b = {}
+    for k in range(1, n_cars + 1):
+        for inst, values in car.items():
+            values = dict(values)
+            if inst == "track":
+                values.update({n: v - (k - 1) * spacing for n, v in values.items() if n.startswith("x_wheelset")})
+            b[car_instance(inst, k)] = values
+    fields = ("k_y", "k_z", "c_y", "c_z", "L_front", "L_rear", "h")
+    for k in range(1, n_cars):
+        b[coupler_instance(k)] = {n: float(getattr(cp, n)) for n in fields}
+    return b
+
+
+def write_train(path: Path, fmu_dir: Path, n_cars: int, contact: str = "kalker", coupler: dict | None = None,
+                overrides: dict | None = None, step: float = 1e-3, stop: float = 10.0) -> Path:
+    """Write a train of ``n_cars`` coupled metro cars as an SSP (built like MetroVehicle.ssp).
+
+    Parameters
+    ----------
+    path, fmu_dir, contact, overrides, step, stop :
+        As :func:`write_system` (``fmu_dir`` must also hold ``Coupler.fmu``).
+    n_cars : int
+        1..16 cars (1: MetroVehicle.ssp's system under another name).
+    coupler : dict, optional
+        :class:`cosim.physics.coupler.CouplerParams` fields for every coupler (N/m, N s/m, m).
+    """
+    topo, bindings = train_topology(n_cars, contact), train_bindings(n_cars, contact, coupler)
+    for inst, values in (overrides or {}).items():
+        bindings.setdefault(inst, {}).update(values)
+    comps = [(inst, Path(fmu_dir) / f"{fmu}.fmu") for inst, fmu in topo.components.items()]
+    return write_ssp(path, topo.name, comps, topo.connections, bindings,
+                     {"start_time": 0.0, "stop_time": stop, "step_size": step})

@@ -65,3 +65,58 @@ def power_bogie_topology(contact: str = "kalker") -> SystemSpec:
     for i in (1, 2):
         _contact_links(spec, "bogie", f"wheelset{i}", f"contact{i}")
     return spec
+
+
+def _renamed(spec: SystemSpec, names: dict) -> SystemSpec:
+    """``spec`` with its instances renamed by ``names`` (old -> new)."""
+    return SystemSpec(spec.name, {names[i]: fmu for i, fmu in spec.components.items()},
+                      [(names[a], x, names[b], y) for a, x, b, y in spec.connections])
+
+
+def car_instance(name: str, car: int) -> str:
+    """Instance ``name`` of car ``car`` (1-based) in a train: car 1 keeps MetroVehicle's names."""
+    return name if car == 1 else f"{name}_{car}"
+
+
+def coupler_instance(k: int) -> str:
+    """The coupler between car ``k`` and car ``k + 1``."""
+    return f"coupler{k}"
+
+
+def _through_coupler(spec: SystemSpec, bogie: str, carbody: str, coupler: str, end: str) -> None:
+    """Reroute ``bogie``'s secondary interface on ``carbody`` through ``coupler``'s ``end``."""
+    kept = []
+    for a, x, b, y in spec.connections:
+        if a == bogie and b == carbody and x.startswith("secondary."):
+            port = x[len("secondary."):]
+            kept.append((bogie, x, coupler, f"{end}.bogie.{port}"))
+            kept.append((coupler, f"{end}.secondary.{port}", carbody, y))
+        else:
+            kept.append((a, x, b, y))
+    spec.connections = kept
+
+
+def train_topology(n_cars: int, contact: str = "kalker") -> SystemSpec:
+    """``n_cars`` metro cars (each MetroVehicle's 8 FMUs) and ``n_cars - 1`` couplers.
+
+    Car ``k`` is ahead of car ``k + 1``; coupler ``k`` joins car ``k``'s rear (its ``bogie2``
+    interface) to car ``k + 1``'s front (its ``bogie1`` interface). Instances: car 1 as in
+    MetroVehicle.ssp, car ``k`` >= 2 with the suffix ``_k`` (``carbody_2``, ``bogie1_2``...).
+    """
+    if not (isinstance(n_cars, int) and 1 <= n_cars <= 16):
+        raise ValueError(f"n_cars = {n_cars!r} is invalid; allowed: an integer 1..16")
+    car = metro_topology(contact)
+    spec = SystemSpec(f"MetroTrain{n_cars}")
+    for k in range(1, n_cars + 1):
+        one = _renamed(car, {i: car_instance(i, k) for i in car.components})
+        spec.components.update(one.components)
+        spec.connections += one.connections
+    for k in range(1, n_cars):
+        cp = coupler_instance(k)
+        spec.components[cp] = "Coupler"
+        front, rear = car_instance("carbody", k), car_instance("carbody", k + 1)
+        _through_coupler(spec, car_instance("bogie2", k), front, cp, "front")
+        _through_coupler(spec, car_instance("bogie1", k + 1), rear, cp, "rear")
+        for end, body in (("front", front), ("rear", rear)):
+            spec.connect_many(body, c.motion("carbody", c.CARBODY_Q, True), cp, c.motion(f"{end}.carbody", c.CARBODY_Q, True))
+    return spec
