@@ -1,0 +1,73 @@
+"""Cost as the system grows: 1, 2 and 4 coupled metro cars (run: python bench/bench_train.py).
+
+Each car is MetroVehicle.ssp's 8 FMUs (car body, 2 trailer bogies, 4 contacts, track), the
+cars joined by Coupler FMUs (``cosim/systems.py: train_topology``; 8, 17 and 35 FMUs). Our
+master runs each system as ``rail-cosim run`` does (Jacobi, 1 ms, output every step) for
+``--stop`` simulated seconds; the systems are interleaved over ``--reps`` repetitions and
+the medians printed (BLAS on one thread, as bench_cosim.py), with the load average beside them (the machine may be shared):
+
+- wall time of the stepping loop per simulated second, and per FMU and simulated second
+  (relative to one car: at most 1 means the cost grows no faster than linearly);
+- loading (SSP reading, FMU extraction) and instantiation + initialisation, per FMU.
+
+Needs ``python build_fmus.py`` (Coupler.fmu with the others); the train SSPs are written
+into ``dist/`` (``MetroTrain<n>.ssp``).
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+sys.path.insert(0, str(HERE))
+from bench_cosim import _BLAS_VARS, run_master  # noqa: E402  (the same measurement as bench_cosim.py)
+
+
+def _load() -> str:
+    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--dist", default=str(ROOT / "dist"))
+    ap.add_argument("--cars", default="1,2,4")
+    ap.add_argument("--stop", type=float, default=2.0)
+    ap.add_argument("--reps", type=int, default=3)
+    args = ap.parse_args(argv)
+    os.environ.update({v: "1" for v in _BLAS_VARS})     # as bench_cosim.py's default, before numpy loads
+    dist = Path(args.dist)
+    if not (dist / "Coupler.fmu").exists():
+        print(f"error: {dist / 'Coupler.fmu'} does not exist; run `python build_fmus.py` first", file=sys.stderr)
+        return 2
+    from cosim.build_systems import write_train
+    from cosim.systems import train_topology
+    cars = [int(n) for n in args.cars.split(",")]
+    ssps = {n: write_train(dist / f"MetroTrain{n}.ssp", dist, n) for n in cars}
+    sizes = {n: (len(train_topology(n).components), len(train_topology(n).connections)) for n in cars}
+    runs = {n: [] for n in cars}
+    for k in range(args.reps):
+        order = cars[k % len(cars):] + cars[:k % len(cars)]          # rotate: load drifts hit all alike
+        for n in order:
+            runs[n].append(run_master(ssps[n], args.stop, 1e-3))
+    med = {n: {key: statistics.median(r[key] for r in runs[n]) for key in ("loop", "load", "init")} for n in cars}
+    base = med[cars[0]]["loop"] / args.stop / sizes[cars[0]][0]
+    print(f"coupled metro cars, Jacobi at 1 ms, {args.stop:g} s simulated, median of {args.reps} ({_load()}):")
+    print(f"{'cars':>4s} {'FMUs':>5s} {'conns':>6s} {'loop s/sim s':>13s} {'per FMU ms/sim s':>17s} "
+          f"{'vs 1 car':>9s} {'RTF':>6s} {'load ms/FMU':>12s} {'init ms/FMU':>12s}")
+    for n in cars:
+        f, conns = sizes[n]
+        per_s = med[n]["loop"] / args.stop
+        print(f"{n:4d} {f:5d} {conns:6d} {per_s:13.3f} {1e3 * per_s / f:17.2f} {per_s / f / base:9.2f} "
+              f"{1 / per_s:6.2f} {1e3 * med[n]['load'] / f:12.1f} {1e3 * med[n]['init'] / f:12.1f}")
+    print("'vs 1 car' = loop cost per FMU relative to one car: <= 1 means no faster than linear growth")
+    return 0
+
+
+if __name__ == "__main__":
+    rc = main()
+    sys.stdout.flush()
+    os._exit(rc)    # pythonfmu 0.7.0 FMUs ran in this interpreter: skip its teardown (see cosim.cli.entry)
