@@ -24,18 +24,17 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchutil import cpu, cpu_share, load  # noqa: E402
 
 
 def _run(ssp, scheduler, workers, stop, speeds):
     from cosim.studies.doe import doe_study
-    t0 = time.perf_counter()
+    t0, (c0, k0) = time.perf_counter(), cpu()
     res = doe_study(["C_sy", "K_sy", "K_cpy"], speeds=speeds, engine="cosim", ssp=ssp, track_class=5, seed=1,
                     stop=stop, scheduler=scheduler, workers=workers)
-    return time.perf_counter() - t0, res
-
-
-def _load() -> str:
-    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+    c1, k1 = cpu()
+    return time.perf_counter() - t0, res, (c1 - c0, k1 - k0)
 
 
 def main(argv=None) -> int:
@@ -52,21 +51,30 @@ def main(argv=None) -> int:
     speeds = [float(v) for v in args.speeds.split(",")]
     n = 8 * len(speeds)
     walls = {"serial": [], "auto": []}
+    cpus = {"serial": [], "auto": []}
     results = {}
     for k in range(args.repeat):
         order = ("serial", "auto") if k % 2 == 0 else ("auto", "serial")   # first run pays for cold caches
         for name in order:
-            wall, res = _run(args.ssp, "serial" if name == "serial" else None, args.workers, args.stop, speeds)
+            wall, res, (cpu, cpu_workers) = _run(args.ssp, "serial" if name == "serial" else None, args.workers,
+                                                 args.stop, speeds)
             walls[name].append(wall)
+            cpus[name].append(cpu + cpu_workers)
             results[name] = res
-            print(f"  run {k + 1} {name:<6s} {wall:6.1f} s ({_load()}), failures: {len(res['failures'])}", flush=True)
+            print(f"  run {k + 1} {name:<6s} {wall:6.1f} s wall, CPU {cpu:6.1f} s here + {cpu_workers:6.1f} s in "
+                  f"workers ({load()}; one process gets {cpu_share():.2f} CPU s/s), failures: {len(res['failures'])}",
+                  flush=True)
     ws, wp = statistics.median(walls["serial"]), statistics.median(walls["auto"])
     rs, rp = results["serial"], results["auto"]
     same = [t["responses"] for t in rs["tests"]] == [t["responses"] for t in rp["tests"]]
-    print(f"{n} co-simulations of {args.stop:g} s, median of {args.repeat} ({_load()}):")
+    print(f"{n} co-simulations of {args.stop:g} s, median of {args.repeat} ({load()}):")
     print(f"  serial {ws:6.1f} s ({ws / n:.2f} s per case) | engine's choice, {args.workers} workers {wp:6.1f} s | "
           f"speed-up {ws / wp:.2f} (target >= 1.8 on {os.cpu_count()} cores)")
     print(f"  lost against serial / {args.workers}: {wp - ws / args.workers:5.1f} s (start-up, imbalance, transfer)")
+    cs, cp = statistics.median(cpus["serial"]), statistics.median(cpus["auto"])
+    print(f"  CPU: serial {cs:6.1f} s, parallel {cp:6.1f} s in all processes (+{100 * (cp / cs - 1):.0f} %: "
+          f"the cluster's own cost); with {args.workers} free cores the parallel wall would be about "
+          f"{cp / args.workers:.1f} s, a speed-up of {cs / (cp / args.workers):.2f}")
     print(f"  chosen: {rp['where']}")
     print(f"  identical Table 3 responses however scheduled: {same}")
     print(rp["table3_markdown"])

@@ -15,11 +15,11 @@ average beside them: the machine may be shared):
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -29,12 +29,11 @@ from cosim.reference.stability import critical_speed, eigenvalues
 from cosim.studies.seed000 import run_sweeps
 from cosim.studies.sweeps import SEARCH_KMH
 
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchutil import cpu, cpu_share, load  # noqa: E402
+
 CLI_SWEEP = ["sweep", "--vehicle", "power-bogie", "--param", "K_my", "--json", "--workers", "2",
              "--values", ",".join(f"{v:.6g}" for v in np.geomspace(1e4, 5e5, 20))]
-
-
-def _load() -> str:
-    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
 
 
 def _best(fn, repeat):
@@ -65,17 +64,24 @@ def ratio(vehicle: str, repeat: int = 5) -> None:
 
 def sweep_wall(n_values: int, repeat: int) -> None:
     runs = {"auto": [], "serial": [], "local": []}
+    cpus = {k: [] for k in runs}
     where = ""
     for _ in range(repeat):     # interleaved: a change of load hits every variant alike
         for name in runs:
-            t0 = time.perf_counter()
+            t0, (c0, k0) = time.perf_counter(), cpu()
             res = run_sweeps(n_values, workers=2, scheduler=None if name == "auto" else name)
             runs[name].append(time.perf_counter() - t0)
+            c1, k1 = cpu()
+            cpus[name].append(c1 - c0 + k1 - k0)
             where = res["K_my"]["where"] if name == "auto" else where
     med = {k: statistics.median(v) for k, v in runs.items()}
-    print(f"seed 000 sweep, 12 x {n_values} = {12 * n_values} critical speeds (median of {repeat}; {_load()}):")
-    print(f"  engine's choice {med['auto']:5.2f} s (target <= 3 s) | serial {med['serial']:5.2f} s | "
+    cm = {k: statistics.median(v) for k, v in cpus.items()}
+    print(f"seed 000 sweep, 12 x {n_values} = {12 * n_values} critical speeds (median of {repeat}; {load()}; "
+          f"one busy process gets {cpu_share():.2f} CPU s/s):")
+    print(f"  wall: engine's choice {med['auto']:5.2f} s (target <= 3 s) | serial {med['serial']:5.2f} s | "
           f"2-worker LocalCluster incl. start-up {med['local']:5.2f} s")
+    print(f"  CPU in all processes: engine's choice {cm['auto']:5.2f} s | serial {cm['serial']:5.2f} s | "
+          f"LocalCluster {cm['local']:5.2f} s (on 2 free cores about {cm['local'] / 2:5.2f} s wall)")
     print(f"  chosen: {where}")
 
 
@@ -91,7 +97,7 @@ def cli_sweep(repeat: int) -> None:
         cli.append(_wall(lambda: subprocess.run([sys.executable, "-m", "cosim", *CLI_SWEEP], check=True,
                                                 stdout=subprocess.DEVNULL)))
     w, s, c = (statistics.median(x) for x in (model_work, start, cli))
-    print(f"rail-cosim sweep of 20 values (median of {repeat}; {_load()}):")
+    print(f"rail-cosim sweep of 20 values (median of {repeat}; {load()}):")
     print(f"  command {c:5.2f} s | eigenvalue work {w:5.2f} s + interpreter start {s:5.2f} s = {w + s:5.2f} s | "
           f"ratio {c / (w + s):4.2f} (target <= 2)")
 

@@ -25,10 +25,7 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
 from bench_cosim import _BLAS_VARS, run_master  # noqa: E402  (the same measurement as bench_cosim.py)
-
-
-def _load() -> str:
-    return "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
+from benchutil import cpu_share, load  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -55,7 +52,7 @@ def main(argv=None) -> int:
             runs[n].append(run_master(ssps[n], args.stop, 1e-3))
     med = {n: {key: statistics.median(r[key] for r in runs[n]) for key in ("loop", "load", "init")} for n in cars}
     base = med[cars[0]]["loop"] / args.stop / sizes[cars[0]][0]
-    print(f"coupled metro cars, Jacobi at 1 ms, {args.stop:g} s simulated, median of {args.reps} ({_load()}):")
+    print(f"coupled metro cars, Jacobi at 1 ms, {args.stop:g} s simulated, median of {args.reps} ({load()}):")
     print(f"{'cars':>4s} {'FMUs':>5s} {'conns':>6s} {'loop s/sim s':>13s} {'per FMU ms/sim s':>17s} "
           f"{'vs 1 car':>9s} {'RTF':>6s} {'load ms/FMU':>12s} {'init ms/FMU':>12s}")
     for n in cars:
@@ -64,6 +61,7 @@ def main(argv=None) -> int:
         print(f"{n:4d} {f:5d} {conns:6d} {per_s:13.3f} {1e3 * per_s / f:17.2f} {per_s / f / base:9.2f} "
               f"{1 / per_s:6.2f} {1e3 * med[n]['load'] / f:12.1f} {1e3 * med[n]['init'] / f:12.1f}")
     print("'vs 1 car' = loop cost per FMU relative to one car: <= 1 means no faster than linear growth")
+    print(f"(one busy process gets {cpu_share():.2f} CPU s per wall s right now)")
     return 0
 
 
