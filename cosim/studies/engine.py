@@ -48,10 +48,15 @@ SERIAL = "serial"
 LOCAL = "local"
 #: seconds to wait for an existing scheduler before giving up
 CONNECT_TIMEOUT_S = 10
-#: wall time to import Dask, start a LocalCluster, warm its workers up (first imports) and
-#: close it again, s. Measured here (2 workers, bench/bench_stability.py): 0.5-1.7 s to
-#: import distributed, 0.4-2.1 s to start, 0.3-1.6 s for the first tasks, 0.3-0.8 s to close.
-CLUSTER_START_S = 2.0
+#: how LocalCluster workers are started. "fork" (Linux): a worker starts as a copy of this
+#: process, with its imports done (numpy, scipy, cosim, Dask), so a cluster is up in a
+#: fraction of a second; "spawn" (elsewhere: macOS and Windows cannot fork safely): each
+#: worker is a new interpreter that imports everything again. Measured here at load ~15 on
+#: 2 cores, start + first tasks + close: fork 1.5 s, spawn 10-13 s.
+START_METHOD = "fork" if sys.platform.startswith("linux") else "spawn"
+#: wall time to import Dask, start a LocalCluster, warm its workers up and close it again,
+#: s, on a quiet machine (2 workers; from the measurements above scaled by the load).
+CLUSTER_START_S = 0.5 if START_METHOD == "fork" else 2.0
 #: scheduling, pickling and result transfer per task on a LocalCluster, s (measured here:
 #: 240 tasks of 15 ms took 4 ms each beyond their work on 2 workers)
 TASK_OVERHEAD_S = 0.004
@@ -267,13 +272,29 @@ def _clean_sys_path():
         sys.path[:] = saved
 
 
+#: Dask settings of our LocalCluster. Its periodic background work (statistical profiler every
+#: 10 ms, event-loop tick every 20 ms, memory monitor every 100 ms, system monitor, work
+#: stealing) cost 0.8 CPU s per 10 s of an idle 2-worker cluster here, 0.15 s with these
+#: settings: on a machine whose CPU share is capped that was 40 % of the share (bench_doe.py:
+#: +57 % CPU over serial). Nobody reads the profiles or a dashboard here; our cases are small,
+#: so the workers' memory management (spill, pause, restart) is off too.
+QUIET_DASK = {
+    "distributed.worker.multiprocessing-method": START_METHOD,
+    "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "1s",
+    "distributed.admin.system-monitor.interval": "10s",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.worker.memory.target": False, "distributed.worker.memory.spill": False,
+    "distributed.worker.memory.pause": False, "distributed.worker.memory.terminate": False,
+    "distributed.scheduler.work-stealing": False,     # tasks wait on the scheduler (queuing) anyway
+}
+
+
 def _start_local(workers: int):
     """(client, cluster, description) of a new LocalCluster."""
     import dask
     from dask.distributed import Client, LocalCluster
-    # Dask's statistical profiler samples every task thread each 10 ms: measurable on
-    # pure-Python cases like ours, and nobody reads it here (no dashboard is shown).
-    with _clean_sys_path(), dask.config.set({"distributed.worker.profile.enabled": False}):
+    with _clean_sys_path(), dask.config.set(QUIET_DASK):
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.ERROR)   # any free port
     client = Client(cluster)
