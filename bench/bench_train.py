@@ -6,8 +6,9 @@ master runs each system as ``rail-cosim run`` does (Jacobi, 1 ms, output every s
 ``--stop`` simulated seconds; the systems are interleaved over ``--reps`` repetitions and
 the medians printed (BLAS on one thread, as bench_cosim.py), with the load average beside them (the machine may be shared):
 
-- wall time of the stepping loop per simulated second, and per FMU and simulated second
-  (relative to one car: at most 1 means the cost grows no faster than linearly);
+- CPU time of the stepping loop per simulated second (this process runs the master and
+  every FMU, so on a shared machine CPU time is the cost; wall time beside it), per FMU and
+  per car (relative to one car: at most 1 means the cost grows no faster than linearly);
 - loading (SSP reading, FMU extraction) and instantiation + initialisation, per FMU.
 
 Needs ``python build_fmus.py`` (Coupler.fmu with the others); the train SSPs are written
@@ -50,17 +51,20 @@ def main(argv=None) -> int:
         order = cars[k % len(cars):] + cars[:k % len(cars)]          # rotate: load drifts hit all alike
         for n in order:
             runs[n].append(run_master(ssps[n], args.stop, 1e-3))
-    med = {n: {key: statistics.median(r[key] for r in runs[n]) for key in ("loop", "load", "init")} for n in cars}
-    base = med[cars[0]]["loop"] / args.stop / sizes[cars[0]][0]
+    med = {n: {key: statistics.median(r[key] for r in runs[n]) for key in ("loop", "cpu", "load", "init")}
+           for n in cars}
+    base = med[cars[0]]["cpu"] / args.stop / sizes[cars[0]][0]
+    base_car = med[cars[0]]["cpu"] / args.stop / cars[0]
     print(f"coupled metro cars, Jacobi at 1 ms, {args.stop:g} s simulated, median of {args.reps} ({load()}):")
-    print(f"{'cars':>4s} {'FMUs':>5s} {'conns':>6s} {'loop s/sim s':>13s} {'per FMU ms/sim s':>17s} "
-          f"{'vs 1 car':>9s} {'RTF':>6s} {'load ms/FMU':>12s} {'init ms/FMU':>12s}")
+    print(f"{'cars':>4s} {'FMUs':>5s} {'conns':>6s} {'CPU s/sim s':>12s} {'wall s/sim s':>13s} "
+          f"{'CPU ms/FMU/sim s':>17s} {'per FMU vs 1 car':>17s} {'per car vs 1 car':>17s} {'load ms/FMU':>12s} "
+          f"{'init ms/FMU':>12s}")
     for n in cars:
         f, conns = sizes[n]
-        per_s = med[n]["loop"] / args.stop
-        print(f"{n:4d} {f:5d} {conns:6d} {per_s:13.3f} {1e3 * per_s / f:17.2f} {per_s / f / base:9.2f} "
-              f"{1 / per_s:6.2f} {1e3 * med[n]['load'] / f:12.1f} {1e3 * med[n]['init'] / f:12.1f}")
-    print("'vs 1 car' = loop cost per FMU relative to one car: <= 1 means no faster than linear growth")
+        per_s, wall_s = med[n]["cpu"] / args.stop, med[n]["loop"] / args.stop
+        print(f"{n:4d} {f:5d} {conns:6d} {per_s:12.3f} {wall_s:13.3f} {1e3 * per_s / f:17.2f} {per_s / f / base:17.2f} "
+              f"{per_s / n / base_car:17.2f} {1e3 * med[n]['load'] / f:12.1f} {1e3 * med[n]['init'] / f:12.1f}")
+    print("'vs 1 car': loop CPU per FMU / per car relative to one car: <= 1 means no faster than linear growth")
     print(f"(one busy process gets {cpu_share():.2f} CPU s per wall s right now)")
     return 0
 

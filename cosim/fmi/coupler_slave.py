@@ -17,6 +17,7 @@ from cosim.fmi.ports import Port
 from cosim.fmi.vehicle_slaves import VehicleSlave, interface_ports, motion_ports
 from cosim.physics.coupler import CouplerParams, LinearCoupler
 from cosim.physics.interface import ForceInterface
+from cosim.physics.kinematics import linear_jacobian
 
 ENDS = ("front", "rear")
 N_Q = len(c.CARBODY_Q)
@@ -58,30 +59,48 @@ class CouplerSlave(VehicleSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.i_bogie = {e: self.span(c.flat(c.force_interface(f"{e}.bogie", c.SECONDARY_F, c.CARBODY_Q)))
-                        for e in ENDS}
-        self.i_car = {e: self.span(c.motion(f"{e}.carbody", c.CARBODY_Q, True)) for e in ENDS}
-        self.i_out = {e: self.span(c.flat(c.force_interface(f"{e}.secondary", c.SECONDARY_F, c.CARBODY_Q)))
-                      for e in ENDS}
-        self.i_diag = self.span([d[0] for d in DIAGNOSTICS])
+        bogie = {e: c.flat(c.force_interface(f"{e}.bogie", c.SECONDARY_F, c.CARBODY_Q)) for e in ENDS}
+        car = {e: c.motion(f"{e}.carbody", c.CARBODY_Q, True) for e in ENDS}
+        out = {e: c.flat(c.force_interface(f"{e}.secondary", c.SECONDARY_F, c.CARBODY_Q)) for e in ENDS}
+        # one input vector u and one output vector: the hot path is one mat-vec between them
+        self.i_in = self.indices(sum((bogie[e] + car[e] for e in ENDS), []))
+        self.i_outputs = self.indices(sum((out[e] for e in ENDS), []) + [d[0] for d in DIAGNOSTICS])
+        n_b, n_c = len(bogie["front"]), len(car["front"])
+        self.u_bogie = {e: slice(k * (n_b + n_c), k * (n_b + n_c) + n_b) for k, e in enumerate(ENDS)}
+        self.u_car = {e: slice(k * (n_b + n_c) + n_b, (k + 1) * (n_b + n_c)) for k, e in enumerate(ENDS)}
         self.coupler = None
+        self.maps = {}
 
     def setup(self):
         self.coupler = LinearCoupler(CouplerParams(**{n: float(self.get(n)) for n in PARAMETERS}))
+        self.maps = {}
         self._hand_on(0.0)
 
     def step(self, t, h):
         self._hand_on(h)
 
-    def _hand_on(self, h: float) -> None:
-        """Outputs for ``h`` after the inputs' time (the step's end; 0 at initialisation)."""
-        v = self.values
-        motion = {e: v[self.i_car[e]] for e in ENDS}          # q, q_dot, q_ddot
+    def outputs(self, u: np.ndarray, h: float) -> np.ndarray:
+        """Every output (both handed-on interfaces, then the diagnostics) for the input vector
+        ``u`` (both ends: bogie interface, car body motion), ``h`` after the inputs' time."""
+        motion = {e: u[self.u_car[e]] for e in ENDS}          # q, q_dot, q_ddot
         x = {e: m[:2 * N_Q] for e, m in motion.items()}
         xdot = {e: m[N_Q:] for e, m in motion.items()}
+        parts = []
         for end, other in zip(ENDS, ENDS[::-1]):
-            bogie = ForceInterface.from_vector(v[self.i_bogie[end]], N_Q, N_Q)
-            v[self.i_out[end]] = self.coupler.hand_on(end, bogie, x[other], xdot[other], h).vector()
+            bogie = ForceInterface.from_vector(u[self.u_bogie[end]], N_Q, N_Q)
+            parts.append(self.coupler.hand_on(end, bogie, x[other], xdot[other], h).vector())
         x_end = {e: x[e] + h * xdot[e] for e in ENDS}
-        v[self.i_diag] = np.concatenate([self.coupler.force(x_end["front"], x_end["rear"]),
-                                         self.coupler.deflection(x_end["front"], x_end["rear"])])
+        parts += [self.coupler.force(x_end["front"], x_end["rear"]), self.coupler.deflection(x_end["front"], x_end["rear"])]
+        return np.concatenate(parts)
+
+    def _hand_on(self, h: float) -> None:
+        """Outputs for ``h`` after the inputs' time (the step's end; 0 at initialisation).
+
+        The outputs are linear in the inputs for a given ``h``: the map is taken once per step
+        size from :meth:`outputs` (exact for a linear map) and each step is one mat-vec.
+        """
+        if h not in self.maps:
+            self.maps[h] = linear_jacobian(lambda u: self.outputs(u, h), self.i_in.size)
+        f0, M = self.maps[h]
+        v = self.values
+        v[self.i_outputs] = M @ v[self.i_in] + f0
