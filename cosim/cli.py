@@ -489,7 +489,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="out/track")
     p.add_argument("--json", action="store_true")
     p.set_defaults(func=cmd_track_psd)
+    _add_check_contact(sub)
     return ap
+
+
+# ---- check-contact (self-contained) ----------------------------------------------------------
+def cmd_check_contact(args) -> int:
+    from cosim.contact_check import check_contact
+    params = {"V": args.speed / 3.6} if args.speed is not None else None
+    report = check_contact(args.fmu, params, quick=args.quick)
+    if args.json:
+        print(_dump(report.to_dict()))
+    else:
+        for line in report.lines():
+            print(line)
+        states = f"{len(report.states)} states" if report.states else "no states (ports first)"
+        print(f"{args.fmu}: {'OK' if report.ok else f'{len(report.errors)} problem(s)'}; {states}")
+    return 0 if report.ok else 1
+
+
+def _add_check_contact(sub) -> None:
+    p = sub.add_parser("check-contact", help="check a contact FMU against the port contract (docs/ports.md)")
+    p.add_argument("fmu", help="the contact .fmu")
+    p.add_argument("--speed", type=float, default=None, help="running speed, km/h (default: the FMU's V)")
+    p.add_argument("--quick", action="store_true", help="the 5 states that `run --contact` checks")
+    p.add_argument("--json", action="store_true")
+    p.set_defaults(func=cmd_check_contact)
 
 
 def entry() -> None:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import ConfigurationError
+from cosim.errors import ConfigurationError, DivergenceError
 from cosim.master import Execution, Observer, load_system, make_algorithm
 from cosim.results import Table
 
@@ -76,6 +76,7 @@ class RunOptions:
     output_interval: float | None = None
     offset: float | None = None      # initial lateral offset of (the first bogie's) wheelset 1, m
     parameters: dict | None = None   # vehicle parameter overrides {name: value} (e.g. a DOE case)
+    check_contact: bool = True       # quick port-contract check of a --contact PATH.fmu before the run
 
 
 def output_interval(o: RunOptions) -> float:
@@ -167,7 +168,9 @@ def build_system(o: RunOptions):
     replace = {c.name: contact for c in desc.components if contact is not None and c.name.startswith("contact")}
     record = {k: v for k, v in EXTRA_RECORD.items() if any(c.name == k for c in desc.components)}
     changed = parameter_bindings(desc, o.parameters) if o.parameters else {}
+    desc, dropped_connections = _without_unused_contact_outputs(desc, contact, replace)
     system = load_system(desc, replace=replace, record=record)
+    system.dropped_connections = dropped_connections
     V = o.speed_kmh / 3.6
     dropped = system.dropped_bindings
     for inst, values in changed.items():
@@ -185,7 +188,31 @@ def build_system(o: RunOptions):
         if o.offset is not None and inst in ("bogie", "bogie1") and "y0_wheelset1" in slave.variables:
             params["y0_wheelset1"] = o.offset
     system.check()
+    if contact is not None and o.contact not in CONTACT_LAWS and o.check_contact:
+        from cosim.contact_check import refuse_unless_ok
+        refuse_unless_ok(contact, _contact_parameters(system))
     return system, dropped
+
+
+def _without_unused_contact_outputs(desc, contact, replace):
+    """The description without the connections from ``contact.Fdot_*`` that a swapped-in
+    contact does not declare: our bogies never read them (docs/ports.md)."""
+    if contact is None:
+        return desc, []
+    from dataclasses import replace as _replace
+    from cosim.contact_check import missing_optional_outputs
+    missing = set(missing_optional_outputs(contact))
+    drop = [c for c in desc.connections if c.start in replace and c.start_connector in missing]
+    if not drop:
+        return desc, []
+    keep = [c for c in desc.connections if c not in drop]
+    return _replace(desc, connections=keep), [f"{c.start}.{c.start_connector} -> {c.end}.{c.end_connector}" for c in drop]
+
+
+def _contact_parameters(system) -> dict:
+    """Parameter values of the first contact instance (what the checker should set)."""
+    names = sorted(n for n in system.slaves if n.startswith("contact"))
+    return dict(system.parameters.get(names[0], {})) if names else {}
 
 
 def run(o: RunOptions, progress=None):
@@ -195,12 +222,19 @@ def run(o: RunOptions, progress=None):
     out = Path(o.out) if o.out else None
     ex = Execution(system, algo, step=o.step, output_interval=output_interval(o))
     partial = out / "results_partial.csv" if out else None
-    res = ex.run(o.stop, partial_csv=partial, progress=progress)
+    try:
+        res = ex.run(o.stop, partial_csv=partial, progress=progress)
+    except DivergenceError as exc:
+        contacts = sorted(n for n in system.slaves if n.startswith("contact"))
+        if not contacts:
+            raise
+        from cosim.contact_check import diagnose_divergence
+        raise diagnose_divergence(exc, system.slaves[contacts[0]].path, _contact_parameters(system)) from None
     table = canonical_table(res.table)
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)
     summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "stop_s": o.stop, "step_s": o.step,
                "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "steps": res.steps,
-               "dropped_bindings": dropped, **res.info,
+               "dropped_bindings": dropped, "dropped_connections": system.dropped_connections, **res.info,
                "rms": {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]}}
     if out:
         out.mkdir(parents=True, exist_ok=True)

@@ -93,7 +93,7 @@ PARAMETERS = [
     ("f_lat", "N", 9.43e6, "lateral creep coefficient per wheel (seed 001 f11)"),
     ("f_lat_spin", "N m", 1.2e3, "lateral/spin creep coefficient per wheel (seed 001 f12)"),
     ("f_spin", "N m2", 1.0e3, "spin creep coefficient per wheel (seed 001 f22)"),
-    ("f_lon", "N", 1.023e8, "longitudinal creep coefficient per wheel (seed 001 f33)"),
+    ("f_lon", "N", 1.023e7, "longitudinal creep coefficient per wheel (seed 001 f33, erratum: docs/assumptions.md)"),
     ("lambda", "1", 0.05, "equivalent conicity"),
     ("a", "m", 0.7175, "half distance between the contact points"),
     ("r0", "m", 0.42, "nominal rolling radius"),
@@ -133,6 +133,44 @@ def finite_difference_jacobian(force, x: np.ndarray, columns, rel: float = 1e-6,
         xm[i] -= d
         out[:, k] = (np.asarray(force(xp)) - np.asarray(force(xm))) / (2 * d)
     return out
+
+
+def saturate(F_lin, J_lin, limit: float, shape):
+    """Saturate the creep forces of one wheel, with the *secant* Jacobian the coupling needs.
+
+    A nonlinear creep law of the usual form scales the linear (Kalker) forces of a wheel
+    by one factor: ``F = r F_lin`` with ``r = f(u)/u``, ``u = |(F_lin[0], F_lin[1])| / limit``.
+    Export ``J = r J_lin`` (the slope of the chord from zero creep to the current point), not
+    the tangent: on the saturated branch the tangent along the force tends to 0, the force
+    is then held explicitly over the 1 ms macro step and the wheelset falls into a
+    step-period oscillation (docs/user_contact.md, section 6; docs/coupling.md).
+
+    Parameters
+    ----------
+    F_lin : ndarray (k,)
+        Linear creep forces of one wheel; the first two (longitudinal, lateral force, N)
+        share the friction limit, further ones (e.g. the spin moment, N m) are scaled alike.
+    J_lin : ndarray (k, n)
+        Their derivatives w.r.t. your inputs (e.g. the 8 wheelset and 4 rail inputs).
+    limit : float
+        ``mu N`` of the wheel, N; ``<= 0`` (wheel lifted): no creep force.
+    shape : callable
+        ``f(u) = F / limit`` for ``u >= 0``: ``f(0) = 0``, ``f'(0) = 1``, increasing, concave,
+        ``f <= 1`` (e.g. ``u - u**2/3 + u**3/27`` up to ``u = 3``, then 1).
+
+    Returns
+    -------
+    F : ndarray (k,)
+        ``r F_lin``.
+    J : ndarray (k, n)
+        ``r J_lin``, the secant Jacobian.
+    """
+    F_lin, J_lin = np.asarray(F_lin, dtype=float), np.asarray(J_lin, dtype=float)
+    if limit <= 0:
+        return 0.0 * F_lin, 0.0 * J_lin
+    u = math.hypot(F_lin[0], F_lin[1]) / limit
+    r = 1.0 if u < 1e-12 else float(shape(u)) / u
+    return r * F_lin, r * J_lin
 
 
 class MyContact(ArraySlave):
@@ -250,6 +288,11 @@ class MyContact(ArraySlave):
         Fy = -2 * f11 * xi_y - 2 * f12 * phi_s
         creep = np.array([Fy, np.zeros(12), s * Fy, 2 * a * f33 * xi_xl + 2 * f12 * xi_y - 2 * f22 * phi_s])
 
+        # kept for a nonlinear law (docs/user_contact.md, section 3): the creepages as rows
+        # on [q, rail], the lever s and the normal contact part of F as a 4 x 12 matrix
+        self.creepage_rows, self.s = np.array([xi_y, phi_s, xi_xl]), s
+        self.G_normal = np.hstack([-Kn, -Cn, Rk_n, Rc_n])
+
         # F = -(K q + C q_dot) + Rk rail + Rc rail_dot
         self.K = Kn - creep[:, 0:4]
         self.C = Cn - creep[:, 4:8]
@@ -273,10 +316,12 @@ class MyContact(ArraySlave):
         F : ndarray (4,)
             ``[Fy, Fz, Mx, Mz]`` on the wheelset (N, N, N m, N m).
         J : ndarray (4, 8)
-            ``dF/dq``, rows ``FORCES``, columns ``QS``. Must be the true derivative of F
-            (analytic, or ``finite_difference_jacobian(...)`` for a nonlinear law).
+            ``dF/dq``, rows ``FORCES``, columns ``QS``. The true derivative of F (analytic,
+            or ``finite_difference_jacobian(...)``), except for a saturating creep law: there
+            the secant Jacobian of ``saturate(...)`` (docs/user_contact.md, section 6).
         J_rail : ndarray (4, 4)
-            ``dF/d[y_r, z_r, y_r_dot, z_r_dot]``, rows ``FORCES``. Also the true derivative:
+            ``dF/d[y_r, z_r, y_r_dot, z_r_dot]``, rows ``FORCES``. Also the true derivative
+            (the secant one for a saturating law, like ``J``):
             the bogie re-bases F on the fresh rail value with it, and ``Fdot = J_rail .
             (rail rate, rail acceleration)`` is computed from it in ``compute_outputs``.
         """

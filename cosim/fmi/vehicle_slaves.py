@@ -241,7 +241,8 @@ class ContactSlave(VehicleSlave):
             ``F0`` (4), ``J`` (32), ``lin`` (8), ``Fdot`` (4), rail Jacobian (16), rail used (4).
         """
         q, rail, acc = x[:8], x[8:12], x[12:]
-        F0, J, Jr, rate = self.law.linearisation(q, rail)
+        # exact force, coupling Jacobians (secant ones for a saturating law, docs/coupling.md)
+        F0, J, Jr, rate = self.law.coupling(q, rail)
         # rate due to the rail's acceleration too (second-order coupling of the track input)
         Fdot = rate + Jr[:, 2:] @ acc
         return np.concatenate([F0, J.reshape(-1), q, Fdot, Jr.reshape(-1), rail])

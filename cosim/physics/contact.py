@@ -441,6 +441,17 @@ class ContactLaw:
         return (self.evaluate(q, rail), self.jacobian(q, rail), self.rail_jacobian(q, rail),
                 self.rail_rate(q, rail))
 
+    def coupling(self, q, rail):
+        """What the contact FMU exports for the co-simulation coupling at ``(q, rail)``.
+
+        The same four arrays as :meth:`linearisation`; ``F0`` is always the exact force.
+        For a law that is linear or piecewise linear (Kalker, flange) the Jacobians are the
+        true derivatives of the branch the point is on. A saturating law exports its
+        *secant* (stabilised) Jacobians instead: see :meth:`Saturated.coupling` and
+        docs/coupling.md, "Saturating contact laws".
+        """
+        return self.linearisation(q, rail)
+
     def interface(self, q, rail) -> ForceInterface:
         """Linearised force interface (docs/ports.md) at ``(q, rail)``.
 
@@ -628,14 +639,18 @@ class Saturated(KalkerFlange):
         return creep + self._G_normal @ x + _flange_vector(p, x)
 
     # ---- batched complex step (the FMU's hot path) --------------------------------------
-    def _force_steps(self, x: np.ndarray, directions: np.ndarray, h: float, split=None) -> np.ndarray:
+    def _force_steps(self, x: np.ndarray, directions: np.ndarray, h: float, split=None,
+                     hold_magnitude: bool = False) -> np.ndarray:
         """:meth:`_force` at every complex-step point ``x + i h d`` (rows ``d`` of
         ``directions``) at once (4, K).
 
         The points share one real part, so the branch decisions (flange contact) are common;
         each column is the value :meth:`_force` gives at its point, operation by operation
         (the same rounding: tests/unit/test_nonlinear_contact_fast.py). ``split``: the
-        :func:`_classify_steps` of ``directions``, if known.
+        :func:`_classify_steps` of ``directions``, if known. ``hold_magnitude``: the
+        saturation ratio sees the linear creep force magnitude at the real point only (its
+        complex-step derivative is then the secant one, :meth:`coupling`); the dependence
+        on the wheel load is kept.
         """
         p = self.p
         X = x[:, None] + 1j * h * directions.T
@@ -648,6 +663,8 @@ class Saturated(KalkerFlange):
         mz = p.f_lat_spin * xi_y - p.f_spin * spin
         lin = np.stack([fx, fy + 0 * fx, mz + 0 * fx], axis=1)       # (2, 3, K)
         mag = np.sqrt(lin[:, 0] ** 2 + lin[:, 1] ** 2)
+        if hold_magnitude:
+            mag = _re(mag) + 0j
         lifted = _re(N) <= 0
         u = mag / (p.mu * np.where(lifted, 1.0, N))
         ratio = np.where(lifted, 0.0, saturation_ratio(u, p.saturation_law))
@@ -675,6 +692,29 @@ class Saturated(KalkerFlange):
         d[12, [_YR, _ZR]] = x[[_YRD, _ZRD]]
         # rows 0..11 are the unit directions, row 12 (the rail rate) is multiplied out
         D = np.imag(self._force_steps(x, d, COMPLEX_STEP, _LINEARISATION_SPLIT)) / COMPLEX_STEP
+        return np.real(self._force(x)), D[:, :8], D[:, 8:12], D[:, 12]
+
+    def coupling(self, q, rail):
+        """The exact force with the *secant* Jacobians (docs/coupling.md, "Saturating
+        contact laws").
+
+        Each wheel's creep force is ``F = r(u) F_lin(x)`` with ``F_lin`` linear in the
+        creepages and ``r = F/|F_lin| <= 1`` the saturation ratio. Exported: ``F0 = F`` and
+        ``J = r G_creep + (load terms)``, the derivative with ``r``'s dependence on ``|F_lin|``
+        held (the slope of the chord from zero creep to the current point). On the saturated
+        branch the true derivative along the force tends to 0 and the held force then acts
+        explicitly for a whole macro step; the secant slope is positive there, never below
+        the tangent, and makes the bogie's linearly implicit step a monotone (Kachanov-type)
+        iteration towards the force balance. Normal contact, wheel-load dependence and
+        flange keep their true derivatives. Same arrays as :meth:`linearisation`.
+        """
+        q = np.asarray(q, dtype=float).reshape(-1).copy()
+        x = _stack(q, rail)
+        d = np.zeros((13, 12))
+        d[:12] = np.eye(12)
+        d[12, [_YR, _ZR]] = x[[_YRD, _ZRD]]
+        steps = self._force_steps(x, d, COMPLEX_STEP, _LINEARISATION_SPLIT, hold_magnitude=True)
+        D = np.imag(steps) / COMPLEX_STEP
         return np.real(self._force(x)), D[:, :8], D[:, 8:12], D[:, 12]
 
     jacobian = ContactLaw.jacobian

@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 
 import cosim
 import cosim.runner
-from cosim.errors import ConfigurationError, SimulationError
+from cosim.errors import ConfigurationError, DivergenceError
 from cosim.fmi.build import build_fmu
 from cosim.runner import RunOptions, run
 
@@ -64,8 +64,8 @@ def runner():
 
 
 def _options(dist, contact=None, **kw):
-    return RunOptions(ssp=dist / "MetroVehicle.ssp", contact=None if contact is None else str(contact),
-                      speed_kmh=90, stop=1.0, **kw)
+    kw = {"speed_kmh": 90, "stop": 1.0, **kw}
+    return RunOptions(ssp=dist / "MetroVehicle.ssp", contact=None if contact is None else str(contact), **kw)
 
 
 def _nrmse(table, ref, columns):
@@ -138,17 +138,22 @@ def test_user_contact_reproduces_our_kalker_contact(dist, user_fmus, runner):
     assert np.sqrt(np.mean(ours["wheelset1.y"] ** 2)) > 1e-3   # the track does excite the vehicle
 
 
+def test_wrong_jacobian_is_refused_before_the_run(dist, user_fmus, runner):
+    """``run --contact`` checks the FMU first: J = 0 is refused, naming the Jacobian ports."""
+    with pytest.raises(ConfigurationError, match=r"contact\.J_Fy_y_dot = -?0, but the finite difference"):
+        runner(_options(dist, user_fmus["bad"]))
+
+
 def test_wrong_jacobian_breaks_the_1ms_coupling(dist, user_fmus, runner):
-    """Same forces, J = 0: the creep forces become explicit with a 1 ms hold and the yaw
-    creep damping (h c/I ~ 8) makes the run diverge (measured: DivergenceError at 12 ms)."""
-    try:
-        bad, _ = runner(_options(dist, user_fmus["bad"]))
-    except SimulationError as exc:            # DivergenceError is one
-        assert exc.instance.startswith(("contact", "bogie")), exc
-        return
-    ours, _ = runner(_options(dist))
-    err = _nrmse(bad, ours, _body_signals(ours))
-    assert max(err.values()) > 0.1, err
+    """Same forces, J = 0, the pre-check switched off: the creep forces become explicit with
+    a 1 ms hold and the run diverges at 15 km/h (h 2 a^2 f33/(V I_wz) = 4.7, h 2 f11/(V m_w) = 4.6,
+    above the explicit limit 2); the message names the contact's inconsistent Jacobian ports,
+    found by the checker after the failure."""
+    with pytest.raises(DivergenceError) as info:
+        runner(_options(dist, user_fmus["bad"], check_contact=False, speed_kmh=15, stop=0.3))
+    message = str(info.value)
+    assert "ZeroJacobianContact.fmu exports a Jacobian inconsistent with its own forces" in message
+    assert "contact.J_" in message and "but the finite difference of contact." in message
 
 
 def test_runner_drops_bindings_the_user_contact_does_not_declare(dist, user_fmus):

@@ -112,8 +112,9 @@ def test_fast_path_agrees_with_finite_differences():
         np.testing.assert_allclose(full[:, j], fd, rtol=0, atol=1e-5 * scale, err_msg=f"column {j}")
 
 
-def test_contact_slave_uses_the_combined_call():
-    """The FMU's outputs (law_outputs) come from linearisation: same as interface + rail_jacobian."""
+def test_contact_slave_exports_the_coupling_jacobians():
+    """The FMU's outputs (law_outputs) come from ``coupling``: the exact force, the secant
+    Jacobians of docs/coupling.md (the tangent ones where nothing saturates)."""
     from cosim.fmi.vehicle_slaves import ContactSlave
 
     name, law = LAWS[0]
@@ -122,8 +123,7 @@ def test_contact_slave_uses_the_combined_call():
     q, rail = STATES[10]
     acc = np.array([0.3, -0.2])
     out = slave.law_outputs(np.concatenate([q, rail, acc]))
-    iface = law.interface(q, rail)
-    Jr = law.rail_jacobian(q, rail)
-    expected = np.concatenate([iface.F0, iface.J.reshape(-1), iface.lin, iface.Fdot + Jr[:, 2:] @ acc,
-                               Jr.reshape(-1), rail])
+    F0, J, Jr, rate = law.coupling(q, rail)
+    _assert_identical(F0, law.evaluate(q, rail), "F0")
+    expected = np.concatenate([F0, J.reshape(-1), q, rate + Jr[:, 2:] @ acc, Jr.reshape(-1), rail])
     _assert_identical(out, expected, "law_outputs")
