@@ -1,0 +1,104 @@
+"""Saturating contact laws at a 1 ms macro step: the secant coupling Jacobian (docs/coupling.md).
+
+The metro system runs in-process (``metro_jacobi.JacobiMetro``: the FMUs' physics objects
+exchanging the same data at the same points as the Jacobi master) at 15 km/h on FRA class 5
+track, where the creep forces are stiffest (h 2 f11/(V m_w) = 4.6 at 1 ms). The reference
+is the same system at 0.1 ms (measured: within 0.01 % of 0.05 ms, docs/coupling.md).
+
+* With the true (tangent) Jacobian the saturated law falls into a step-period oscillation:
+  most of the wheelset yaw-rate content is above 100 Hz and the lateral creepage is 70 x
+  too large (the failure this scheme fixes).
+* With the secant Jacobian our saturated law and a user's cubic law written from the
+  template stay within 2 % of the fine run on std(carbody.y_ddot), max |wheelset y| and the
+  creepage statistics, with less than 1e-3 of the yaw-rate RMS above 100 Hz.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cosim import params
+from cosim.physics.contact import Saturated, contact_params_metro
+
+from coupling_metrics import relative_differences, statistics
+from metro_jacobi import JacobiMetro, LawContact, TemplateContact, law_contacts
+from user_laws import load_user_law, write_user_laws
+
+KMH = 15.0
+V = KMH / 3.6
+STOP, T_FROM = 0.3, 0.1          # s: short runs, statistics after the start transient
+HF_LEVEL = 1e-3                  # stated level: RMS fraction of wheelset psi_dot above 100 Hz
+
+
+class TangentContact(LawContact):
+    """Our saturated law exporting its true derivative (the scheme before the secant one)."""
+
+    def outputs(self, q, rail6):
+        F0, J, Jr, _ = self.law.linearisation(q, rail6[:4])
+        return F0, J, Jr
+
+
+@pytest.fixture(scope="module")
+def user_folder(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("user_laws")
+    write_user_laws(folder)
+    return folder
+
+
+def _contacts(kind, folder):
+    if kind == "saturated":
+        return law_contacts("saturated", V)
+    if kind == "tangent":
+        return [TangentContact(c.law) for c in law_contacts("saturated", V)]
+    return [TemplateContact(load_user_law(folder, "CubicContact", V=V)) for _ in range(4)]
+
+
+_RUNS = {}
+
+
+def _run(kind, h, folder, offset=0.0):
+    """Statistics of one run (cached: the fine references serve several tests)."""
+    key = (kind, h, offset)
+    if key not in _RUNS:
+        metro = JacobiMetro(V, h, _contacts(kind, folder), track_class=5, seed=1, offset=offset)
+        _RUNS[key] = statistics(V, *metro.run(STOP, every=int(round(1e-3 / h))), T_FROM)
+    return _RUNS[key]
+
+
+def test_secant_slope_is_the_chord_and_the_tangent_vanishes_at_saturation():
+    """Pure lateral creep, deep in saturation (u ~ 10): the tangent's d Fy/d y_dot is ~0, the
+    secant one is Fy/Fy_lin times the linear slope, and both agree at small creepage."""
+    law = Saturated(contact_params_metro(params.load("metro"), V))
+    lin_slope = -2 * law.p.f_lat / V
+    q = np.zeros(8)
+    q[4] = 3e-2 * V                                              # y_dot: lateral creepage 0.03
+    F, J_tan, _, _ = law.linearisation(q, np.zeros(4))
+    _, J_sec, _, _ = law.coupling(q, np.zeros(4))
+    Fy_lin = lin_slope * q[4]
+    assert abs(J_tan[0, 4]) < 1e-3 * abs(lin_slope)
+    assert J_sec[0, 4] == pytest.approx(F[0] / Fy_lin * lin_slope, rel=1e-9)
+    assert 0 < J_sec[0, 4] / lin_slope < 0.2
+    small = np.full(8, 1e-9)
+    np.testing.assert_allclose(law.coupling(small, np.zeros(4))[1], law.linearisation(small, np.zeros(4))[1],
+                               rtol=1e-5, atol=1e-6 * np.abs(lin_slope))
+
+
+def test_tangent_jacobian_falls_into_a_step_period_cycle(user_folder):
+    tangent, fine = _run("tangent", 1e-3, user_folder), _run("saturated", 1e-4, user_folder)
+    assert tangent["hf_psi_dot"] > 0.5
+    assert tangent["std_xi_lat"] > 10 * fine["std_xi_lat"]
+
+
+@pytest.mark.parametrize("kind", ["saturated", "cubic"])
+def test_secant_coupling_at_1ms_agrees_with_fine_steps(user_folder, kind):
+    coarse, fine = _run(kind, 1e-3, user_folder), _run(kind, 1e-4, user_folder)
+    diff = relative_differences(coarse, fine)
+    assert max(diff.values()) < 0.02, diff
+    assert coarse["hf_psi_dot"] < HF_LEVEL and fine["hf_psi_dot"] < HF_LEVEL
+
+
+def test_cubic_law_from_a_12mm_offset(user_folder):
+    coarse, fine = _run("cubic", 1e-3, user_folder, 0.012), _run("cubic", 1e-4, user_folder, 0.012)
+    diff = relative_differences(coarse, fine)
+    assert max(diff.values()) < 0.02, diff
+    assert coarse["hf_psi_dot"] < HF_LEVEL
