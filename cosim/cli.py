@@ -495,7 +495,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 # ---- check-contact (self-contained) ----------------------------------------------------------
 def cmd_check_contact(args) -> int:
+    from cosim import errors as _errors
     from cosim.contact_check import check_contact
+    if args.speed is not None and not 0 < args.speed <= 1000:
+        raise _errors.ConfigurationError(f"--speed {args.speed!r} is invalid; allowed: 0 < speed <= 1000 km/h")
     params = {"V": args.speed / 3.6} if args.speed is not None else None
     report = check_contact(args.fmu, params, quick=args.quick)
     if args.json:

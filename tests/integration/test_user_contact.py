@@ -43,6 +43,35 @@ ZERO_JACOBIAN = textwrap.dedent('''\
     ''')
 
 
+NO_FDOT = textwrap.dedent('''\
+    """The template without the optional contact.Fdot_* outputs (our bogies do not read them)."""
+    import numpy as np
+
+    from MyContact import MyContact
+
+    _PYTHONFMU_GUARD = [globals()] * 100_000
+
+
+    class NoFdotContact(MyContact):
+        description = "test: template without contact.Fdot_*"
+
+        def build_ports(self):
+            return [p for p in super().build_ports() if not p.name.startswith("contact.Fdot_")]
+
+        def indices(self, names):
+            return super().indices([n for n in names if not n.startswith("contact.Fdot_")])
+
+        def compute_outputs(self):
+            if not self.ready:
+                return
+            v = self.values
+            q, rail = v[self.i_q], v[self.i_rail]
+            F, J, J_rail = self.law(q, rail)
+            v[self.i_F], v[self.i_J], v[self.i_lin] = F, np.asarray(J).reshape(-1), q
+            v[self.i_Jr], v[self.i_linr] = np.asarray(J_rail).reshape(-1), rail[:4]
+    ''')
+
+
 @pytest.fixture(scope="module")
 def user_fmus(tmp_path_factory):
     """MyContact.fmu built from a copy of the template, and the zero-Jacobian variant."""
@@ -54,7 +83,9 @@ def user_fmus(tmp_path_factory):
     bad_src = work / "ZeroJacobianContact.py"
     bad_src.write_text(ZERO_JACOBIAN)
     bad = build_fmu(bad_src, out, bundle=[COSIM, src])
-    return {"src": src, "mine": mine, "bad": bad}
+    (work / "NoFdotContact.py").write_text(NO_FDOT)
+    no_fdot = build_fmu(work / "NoFdotContact.py", out, bundle=[COSIM, src])
+    return {"src": src, "mine": mine, "bad": bad, "no_fdot": no_fdot}
 
 
 @pytest.fixture
@@ -154,6 +185,17 @@ def test_wrong_jacobian_breaks_the_1ms_coupling(dist, user_fmus, runner):
     message = str(info.value)
     assert "ZeroJacobianContact.fmu exports a Jacobian inconsistent with its own forces" in message
     assert "contact.J_" in message and "but the finite difference of contact." in message
+
+
+def test_missing_fdot_is_accepted_because_our_bogies_do_not_read_it(dist, user_fmus, runner):
+    """docs/ports.md: contact.Fdot_* is optional; without it the run is the template's, bit for bit."""
+    with_fdot, _ = runner(_options(dist, user_fmus["mine"], stop=0.2))
+    without, summary = runner(_options(dist, user_fmus["no_fdot"], stop=0.2))
+    assert len(summary["dropped_connections"]) == 16           # 4 contacts x Fdot_Fy, _Fz, _Mx, _Mz
+    assert all(".contact.Fdot_" in c for c in summary["dropped_connections"])
+    signals = _body_signals(with_fdot)
+    np.testing.assert_array_equal(without[signals[0]], with_fdot[signals[0]])
+    assert max(_nrmse(without, with_fdot, signals).values()) == 0.0
 
 
 def test_runner_drops_bindings_the_user_contact_does_not_declare(dist, user_fmus):
