@@ -20,16 +20,10 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests" / "unit"))
 
 from coupling_metrics import statistics  # noqa: E402
-from metro_jacobi import JacobiMetro, LawContact, TemplateContact, law_contacts  # noqa: E402
+from metro_jacobi import JacobiMetro, TangentLawContact, TemplateContact, law_contacts  # noqa: E402
 from user_laws import load_user_law, write_user_laws  # noqa: E402
 
 STATS = ["std_ay", "max_y", "std_xi_lat", "std_xi_lon", "max_xi_lat", "max_xi_lon"]
-
-
-class TangentLawContact(LawContact):
-    def outputs(self, q, rail6):
-        F0, J, Jr, _ = self.law.linearisation(q, rail6[:4])
-        return F0, J, Jr
 
 
 def contacts(kind, V, folder):

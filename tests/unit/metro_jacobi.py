@@ -51,6 +51,14 @@ class LawContact:
         return F0, J, Jr
 
 
+class TangentLawContact(LawContact):
+    """Our law exporting its true derivative (the scheme before the secant one, for comparison)."""
+
+    def outputs(self, q, rail6):
+        F0, J, Jr, _ = self.law.linearisation(q, rail6[:4])
+        return F0, J, Jr
+
+
 class TemplateContact:
     """A contact part from a user slave written from docs/contact_template.py (its ``law``)."""
 
@@ -111,15 +119,8 @@ class JacobiMetro:
     def _wheelsets(self):
         return [b.wheelset_state(k) for b in self.bogies for k in (1, 2)]
 
-    def _evaluate_contacts(self, rails):
-        """Contact outputs from the inputs of this communication point (read one step later)."""
-        self._published = [(c.outputs(q, r), q.copy(), r[:4].copy())
-                           for c, q, r in zip(self.contacts, self._wheelsets(), rails)]
-
     def _interfaces(self, rails):
-        out = []
-        for (F0, J, Jr), lin, lin_r in self._published:
-            out.append(None if F0 is None else (ForceInterface(F0, J, lin, np.zeros(4)), Jr, lin_r))
+        out = [(ForceInterface(F0, J, lin, np.zeros(4)), Jr, lin_r) for (F0, J, Jr), lin, lin_r in self._published]
         pairs = []
         for b in range(2):
             pair = []
@@ -131,7 +132,9 @@ class JacobiMetro:
 
     def initialize(self):
         rails = self.rails()
-        self._evaluate_contacts(rails)
+        # contact outputs from the inputs of this communication point (read one step later)
+        self._published = [(c.outputs(w, r), w.copy(), r[:4].copy())
+                           for c, w, r in zip(self.contacts, self._wheelsets(), rails)]
         q, qd = self.car.state
         pairs = self._interfaces(rails)
         for bogie, pair in zip(self.bogies, pairs):

@@ -21,21 +21,13 @@ from cosim import params
 from cosim.physics.contact import Saturated, contact_params_metro
 
 from coupling_metrics import relative_differences, statistics
-from metro_jacobi import JacobiMetro, LawContact, TemplateContact, law_contacts
+from metro_jacobi import JacobiMetro, TangentLawContact, TemplateContact, law_contacts
 from user_laws import load_user_law, write_user_laws
 
 KMH = 15.0
 V = KMH / 3.6
 STOP, T_FROM = 0.3, 0.1          # s: short runs, statistics after the start transient
 HF_LEVEL = 1e-3                  # stated level: RMS fraction of wheelset psi_dot above 100 Hz
-
-
-class TangentContact(LawContact):
-    """Our saturated law exporting its true derivative (the scheme before the secant one)."""
-
-    def outputs(self, q, rail6):
-        F0, J, Jr, _ = self.law.linearisation(q, rail6[:4])
-        return F0, J, Jr
 
 
 @pytest.fixture(scope="module")
@@ -49,7 +41,7 @@ def _contacts(kind, folder):
     if kind == "saturated":
         return law_contacts("saturated", V)
     if kind == "tangent":
-        return [TangentContact(c.law) for c in law_contacts("saturated", V)]
+        return [TangentLawContact(c.law) for c in law_contacts("saturated", V)]
     return [TemplateContact(load_user_law(folder, "CubicContact", V=V)) for _ in range(4)]
 
 
