@@ -275,14 +275,14 @@ def _row_scales(J0: np.ndarray) -> np.ndarray:
 def _judge(e, t, l, kink, scale):
     """Boolean (4, 12): entry wrong. ``e`` exported, ``t`` tangent, ``l`` zero-motion Jacobian.
 
-    Where the law is locally as at zero motion (``t = l``) the entry must be the tangent.
-    Where it is not (saturation, flange), the tangent is accepted, and so is a stabilised
-    slope such as the secant one: the sign of the zero-motion entry (where that is
-    significant) and a magnitude no larger than the tangent's or the zero-motion one's.
+    Where the law at this state is as at zero motion (``t = l`` in every entry) each entry
+    must be the tangent. Where it is not (saturation, flange), the tangent is accepted, and so
+    is a stabilised slope such as the secant one: the sign of the zero-motion entry (where
+    that is significant) and a magnitude no larger than the tangent's or the zero-motion one's.
     """
     tol = RTOL * np.abs(t) + ATOL_ROW * scale + kink
     tangent = np.abs(e - t) <= tol
-    linear = np.abs(t - l) <= tol
+    linear = bool(np.all(np.abs(t - l) <= tol))      # one verdict per state, not per entry
     significant = np.abs(l) > 1e-2 * scale
     same_sign = ~significant | (np.sign(e) == np.sign(l)) | (np.abs(e) <= tol)
     bounded = np.abs(e) <= np.maximum(np.abs(t), np.abs(l)) + SOFT_BAND * scale + tol
