@@ -94,3 +94,29 @@ def test_cubic_law_from_a_12mm_offset(user_folder):
     diff = relative_differences(coarse, fine)
     assert max(diff.values()) < 0.02, diff
     assert coarse["hf_psi_dot"] < HF_LEVEL
+
+
+def _fd(slave, x, h=1e-9):
+    """Central differences of the user law's forces w.r.t. [q, rail] (4, 12)."""
+    def force(z):
+        return slave.law(z[:8], np.concatenate([z[8:], np.zeros(2)]))[0]
+    return np.array([(force(x + e) - force(x - e)) / (2 * h) for e in np.eye(12) * h]).T
+
+
+def test_user_cubic_law_jacobians(user_folder):
+    """The user law of these tests: tangent variant = finite differences everywhere; secant
+    variant = tangent at small creepage, and ``J x = F - F_normal`` (the chord from zero creep)."""
+    secant = load_user_law(user_folder, "CubicContact", V=V)
+    tangent = load_user_law(user_folder, "TangentCubicContact", V=V)
+    small = np.full(12, 1e-8)
+    big = np.array([2e-3, 0, 0, 1e-3, 5e-3 * V, 0, 0, 2e-3 * V, 0, 0, 0, 0])
+    for x in (small, big):
+        F, J, Jr = tangent.law(x[:8], np.concatenate([x[8:], np.zeros(2)]))
+        fd = _fd(tangent, x)
+        np.testing.assert_allclose(np.hstack([J, Jr]), fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    F, J, Jr = secant.law(small[:8], np.zeros(6))
+    np.testing.assert_allclose(np.hstack([J, Jr]), _fd(tangent, small), rtol=1e-4, atol=1e-6 * np.abs(J).max())
+    F, J, Jr = secant.law(big[:8], np.zeros(6))
+    np.testing.assert_allclose(np.hstack([J, Jr]) @ big, F, rtol=1e-10)
+    linear = _fd(tangent, small) @ big                      # the linear law's force at the same point
+    assert abs(F[3]) < 0.9 * abs(linear[3])                  # the point is saturated
