@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import ConfigurationError
+from cosim.errors import ConfigurationError, DivergenceError
 from cosim.master import Execution, Observer, load_system, make_algorithm
 from cosim.results import CsvSink, Table, check_writable_folder, write_json
 
@@ -87,6 +87,7 @@ class RunOptions:
     output_interval: float | None = None
     offset: float | None = None      # initial lateral offset of (the first bogie's) wheelset 1, m
     parameters: dict | None = None   # vehicle parameter overrides {name: value} (e.g. a DOE case)
+    check_contact: bool = True       # quick port-contract check of a --contact PATH.fmu before the run
 
 
 def output_interval(o: RunOptions) -> float:
@@ -240,11 +241,13 @@ def build_system(o: RunOptions):
     replace = {c.name: contact for c in desc.components if contact is not None and c.name.startswith("contact")}
     record = {k: v for k, v in EXTRA_RECORD.items() if any(c.name == k for c in desc.components)}
     changed = parameter_bindings(desc, o.parameters) if o.parameters else {}
+    desc, dropped_connections = _without_unused_contact_outputs(desc, contact, replace)
     system = load_system(desc, replace=replace, record=record)
     system.vehicle = is_vehicle(desc)
     if not system.vehicle:
         system.record = _all_outputs(system)
     system.description = desc
+    system.dropped_connections = dropped_connections
     V = o.speed_kmh / 3.6
     dropped = system.dropped_bindings
     for inst, values in changed.items():
@@ -263,6 +266,9 @@ def build_system(o: RunOptions):
             params["y0_wheelset1"] = o.offset
     _check_track_options(o, system)
     system.check()
+    if contact is not None and o.contact not in CONTACT_LAWS and o.check_contact:
+        from cosim.contact_check import refuse_unless_ok
+        refuse_unless_ok(contact, _contact_parameters(system))
     return system, dropped
 
 
@@ -347,6 +353,27 @@ def options_record(o: RunOptions) -> dict:
     return {k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(o).items()}
 
 
+def _without_unused_contact_outputs(desc, contact, replace):
+    """The description without the connections from ``contact.Fdot_*`` that a swapped-in
+    contact does not declare: our bogies never read them (docs/ports.md)."""
+    if contact is None:
+        return desc, []
+    from dataclasses import replace as _replace
+    from cosim.contact_check import missing_optional_outputs
+    missing = set(missing_optional_outputs(contact))
+    drop = [c for c in desc.connections if c.start in replace and c.start_connector in missing]
+    if not drop:
+        return desc, []
+    keep = [c for c in desc.connections if c not in drop]
+    return _replace(desc, connections=keep), [f"{c.start}.{c.start_connector} -> {c.end}.{c.end_connector}" for c in drop]
+
+
+def _contact_parameters(system) -> dict:
+    """Parameter values of the first contact instance (what the checker should set)."""
+    names = sorted(n for n in system.slaves if n.startswith("contact"))
+    return dict(system.parameters.get(names[0], {})) if names else {}
+
+
 def run(o: RunOptions, progress=None, keep: bool = True):
     """Run the co-simulation; stream CSVs and write JSON/plots into ``o.out``; return (table, summary).
 
@@ -368,7 +395,8 @@ def run(o: RunOptions, progress=None, keep: bool = True):
     out = Path(o.out) if o.out else None
     summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "start_s": start, "stop_s": stop, "step_s": o.step,
                "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "track": track_values(system),
-               "options": options_record(o), "dropped_bindings": dropped}
+               "options": options_record(o), "dropped_bindings": dropped,
+               "dropped_connections": system.dropped_connections}
     sinks, canon = [], None
     if out:
         meta = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "algorithm": o.algorithm, "step_s": o.step}
@@ -385,6 +413,10 @@ def run(o: RunOptions, progress=None, keep: bool = True):
     except BaseException as exc:
         if out:
             _keep_partial(out, summary, exc)
+        contacts = sorted(n for n in system.slaves if n.startswith("contact"))
+        if isinstance(exc, DivergenceError) and contacts:   # name the contact port at fault if the checker can
+            from cosim.contact_check import diagnose_divergence
+            raise diagnose_divergence(exc, system.slaves[contacts[0]].path, _contact_parameters(system)) from None
         raise
     table = canonical_table(res.table) if system.vehicle else res.table
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)

@@ -19,7 +19,7 @@ from fmpy.validation import validate_fmu
 
 import cosim
 import cosim.runner
-from cosim.errors import ConfigurationError, SimulationError
+from cosim.errors import ConfigurationError, DivergenceError
 from cosim.fmi.build import build_fmu
 from cosim.runner import RunOptions, run
 
@@ -43,6 +43,35 @@ ZERO_JACOBIAN = textwrap.dedent('''\
     ''')
 
 
+NO_FDOT = textwrap.dedent('''\
+    """The template without the optional contact.Fdot_* outputs (our bogies do not read them)."""
+    import numpy as np
+
+    from MyContact import MyContact
+
+    _PYTHONFMU_GUARD = [globals()] * 100_000
+
+
+    class NoFdotContact(MyContact):
+        description = "test: template without contact.Fdot_*"
+
+        def build_ports(self):
+            return [p for p in super().build_ports() if not p.name.startswith("contact.Fdot_")]
+
+        def indices(self, names):
+            return super().indices([n for n in names if not n.startswith("contact.Fdot_")])
+
+        def compute_outputs(self):
+            if not self.ready:
+                return
+            v = self.values
+            q, rail = v[self.i_q], v[self.i_rail]
+            F, J, J_rail = self.law(q, rail)
+            v[self.i_F], v[self.i_J], v[self.i_lin] = F, np.asarray(J).reshape(-1), q
+            v[self.i_Jr], v[self.i_linr] = np.asarray(J_rail).reshape(-1), rail[:4]
+    ''')
+
+
 @pytest.fixture(scope="module")
 def user_fmus(tmp_path_factory):
     """MyContact.fmu built from a copy of the template, and the zero-Jacobian variant."""
@@ -54,7 +83,9 @@ def user_fmus(tmp_path_factory):
     bad_src = work / "ZeroJacobianContact.py"
     bad_src.write_text(ZERO_JACOBIAN)
     bad = build_fmu(bad_src, out, bundle=[COSIM, src])
-    return {"src": src, "mine": mine, "bad": bad}
+    (work / "NoFdotContact.py").write_text(NO_FDOT)
+    no_fdot = build_fmu(work / "NoFdotContact.py", out, bundle=[COSIM, src])
+    return {"src": src, "mine": mine, "bad": bad, "no_fdot": no_fdot}
 
 
 @pytest.fixture
@@ -64,8 +95,8 @@ def runner():
 
 
 def _options(dist, contact=None, **kw):
-    return RunOptions(ssp=dist / "MetroVehicle.ssp", contact=None if contact is None else str(contact),
-                      speed_kmh=90, stop=1.0, **kw)
+    kw = {"speed_kmh": 90, "stop": 1.0, **kw}
+    return RunOptions(ssp=dist / "MetroVehicle.ssp", contact=None if contact is None else str(contact), **kw)
 
 
 def _nrmse(table, ref, columns):
@@ -138,17 +169,33 @@ def test_user_contact_reproduces_our_kalker_contact(dist, user_fmus, runner):
     assert np.sqrt(np.mean(ours["wheelset1.y"] ** 2)) > 1e-3   # the track does excite the vehicle
 
 
+def test_wrong_jacobian_is_refused_before_the_run(dist, user_fmus, runner):
+    """``run --contact`` checks the FMU first: J = 0 is refused, naming the Jacobian ports."""
+    with pytest.raises(ConfigurationError, match=r"contact\.J_Fy_y_dot = -?0, but the finite difference"):
+        runner(_options(dist, user_fmus["bad"]))
+
+
 def test_wrong_jacobian_breaks_the_1ms_coupling(dist, user_fmus, runner):
-    """Same forces, J = 0: the creep forces become explicit with a 1 ms hold and the yaw
-    creep damping (h c/I ~ 8) makes the run diverge (measured: DivergenceError at 12 ms)."""
-    try:
-        bad, _ = runner(_options(dist, user_fmus["bad"]))
-    except SimulationError as exc:            # DivergenceError is one
-        assert exc.instance.startswith(("contact", "bogie")), exc
-        return
-    ours, _ = runner(_options(dist))
-    err = _nrmse(bad, ours, _body_signals(ours))
-    assert max(err.values()) > 0.1, err
+    """Same forces, J = 0, the pre-check switched off: the creep forces become explicit with
+    a 1 ms hold and the run diverges at 15 km/h (h 2 a^2 f33/(V I_wz) = 4.7, h 2 f11/(V m_w) = 4.6,
+    above the explicit limit 2); the message names the contact's inconsistent Jacobian ports,
+    found by the checker after the failure."""
+    with pytest.raises(DivergenceError) as info:
+        runner(_options(dist, user_fmus["bad"], check_contact=False, speed_kmh=15, stop=0.3))
+    message = str(info.value)
+    assert "ZeroJacobianContact.fmu exports a Jacobian inconsistent with its own forces" in message
+    assert "contact.J_" in message and "but the finite difference of contact." in message
+
+
+def test_missing_fdot_is_accepted_because_our_bogies_do_not_read_it(dist, user_fmus, runner):
+    """docs/ports.md: contact.Fdot_* is optional; without it the run is the template's, bit for bit."""
+    with_fdot, _ = runner(_options(dist, user_fmus["mine"], stop=0.2))
+    without, summary = runner(_options(dist, user_fmus["no_fdot"], stop=0.2))
+    assert len(summary["dropped_connections"]) == 16           # 4 contacts x Fdot_Fy, _Fz, _Mx, _Mz
+    assert all(".contact.Fdot_" in c for c in summary["dropped_connections"])
+    signals = _body_signals(with_fdot)
+    np.testing.assert_array_equal(without[signals[0]], with_fdot[signals[0]])
+    assert max(_nrmse(without, with_fdot, signals).values()) == 0.0
 
 
 def test_runner_drops_bindings_the_user_contact_does_not_declare(dist, user_fmus):
