@@ -184,7 +184,7 @@ def cmd_compare(args) -> int:
     o = _run_options(args)
     bar = _steps_bar(o)
     try:
-        res = compare(o, progress=bar.update)
+        res = compare(o, progress=bar.update, reference=args.reference)
     finally:
         bar.close()
     if args.json:
@@ -192,7 +192,8 @@ def cmd_compare(args) -> int:
     else:
         for name, e in res["nrmse"].items():
             print(f"  {name:<18s} NRMSE {100 * e:7.3f} %")
-        print(f"max NRMSE {100 * res['max_nrmse']:.3f} %; overlay {res.get('overlay_png')}")
+        print(f"max NRMSE {100 * res['max_nrmse']:.3f} % against the {res['reference']} reference; "
+              f"overlay {res.get('overlay_png')}")
     return 0
 
 
@@ -420,8 +421,11 @@ def build_parser() -> argparse.ArgumentParser:
     _cosim_opts(p)
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("compare", help="co-simulation against the monolithic linear model (NRMSE)")
+    p = sub.add_parser("compare", help="co-simulation against the monolithic linear or nonlinear model (NRMSE)")
     _cosim_opts(p)
+    p.add_argument("--reference", choices=("auto", "linear", "nonlinear"), default="auto",
+                   help="monolithic reference: auto (default: linear for the kalker law, nonlinear otherwise), "
+                        "linear or nonlinear")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("cosim-critical", help="linear critical speed from co-simulated decay runs alone (no eigenvalues)")

@@ -1,4 +1,10 @@
-"""Co-simulation against the monolithic linear model on the same inputs.
+"""Co-simulation against a monolithic reference on the same inputs.
+
+The reference is the linear model (exact ZOH response, :mod:`cosim.reference.response`)
+or the nonlinear one (:mod:`cosim.reference.nonlinear`: the same vehicle as one stiff ODE,
+with the contact law the system's contact FMUs run, taken from the FMUs themselves).
+``reference="auto"`` picks the linear one for the linear Kalker law and the nonlinear one
+for every other law (flange, saturated, a user's FMU).
 
 The monolithic model gets the parameter values the SSP binds to the bogie FMU(s), the same
 track realisation (the generator the track FMU uses, with the same class, seed and wheelset
@@ -9,7 +15,11 @@ NRMSE(signal) = RMS(co-simulation - monolithic) / RMS(monolithic) over the whole
 """
 from __future__ import annotations
 
+import importlib.util
 import json
+import sys
+import tempfile
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -19,15 +29,30 @@ from cosim.master.ssp import read_ssp
 from cosim.reference import build_model
 from cosim.reference.response import simulate
 from cosim.results import Table
-from cosim.runner import RunOptions, bound_parameters, run, vehicle_of
+from cosim.runner import RunOptions, bound_parameters, contact_fmu, output_interval, parameter_bindings, run, vehicle_of
 
 #: the signals of the accuracy requirement (issue 4)
 KEY = {"metro": ["carbody.y", "carbody.y_ddot", "carbody.psi", "bogie1.y", "wheelset1.y"],
        "power-bogie": ["wheelset1.y", "frame.y", "motor1.y", "wheelset1.psi", "frame.psi"]}
+#: ``--reference`` choices
+REFERENCES = ("auto", "linear", "nonlinear")
+#: our contact FMUs by file stem -> law name (anything else is a user's law)
+OUR_LAWS = {"KalkerContact": "kalker", "FlangeContact": "flange", "SaturatedContact": "saturated"}
 
 
-def monolithic(desc, o: RunOptions, h_ref: float | None = None) -> Table:
-    """Monolithic response to the same inputs as the SSP, at step ``h_ref`` (default step/10)."""
+def monolithic(desc, o: RunOptions, h_ref: float | None = None, reference: str = "linear") -> Table:
+    """Monolithic response to the same inputs as the SSP.
+
+    Parameters
+    ----------
+    desc : SystemDescription
+    o : RunOptions
+    h_ref : float, optional
+        Linear reference: ZOH step (default step/10), s. Nonlinear reference: unused (its
+        output interval is the co-simulation's, :func:`cosim.runner.output_interval`).
+    reference : {"linear", "nonlinear"}
+        Which monolithic model (see :func:`reference_for`).
+    """
     vehicle = vehicle_of(desc)
     pset = bound_parameters(desc, vehicle)
     if o.parameters:
@@ -37,7 +62,102 @@ def monolithic(desc, o: RunOptions, h_ref: float | None = None) -> Table:
         track = _track_values(desc.component("track").parameters, o)
     bogie = desc.component("bogie1" if vehicle == "metro" else "bogie")
     y0 = float(o.offset if o.offset is not None else bogie.parameters.get("y0_wheelset1", 0.0))
+    if reference == "nonlinear":
+        laws = contact_forces(desc, o)
+        return nonlinear_response(pset, laws, o.speed_kmh, o.stop, output_interval(o), track, y0)
     return monolithic_response(pset, o.speed_kmh, o.stop, h_ref or o.step / 10, track, y0)
+
+
+def contact_law_name(desc, o: RunOptions) -> str:
+    """``kalker``, ``flange``, ``saturated`` or ``user``: the law the run's contact FMUs implement."""
+    stems = {Path(p).stem for p in _contact_sources(desc, o).values()}
+    names = {OUR_LAWS.get(s, "user") for s in stems}
+    return names.pop() if len(names) == 1 else "user"
+
+
+def reference_for(desc, o: RunOptions, reference: str = "auto") -> str:
+    """The reference ``compare`` uses: ``linear`` or ``nonlinear``.
+
+    ``auto``: linear for the linear Kalker law, nonlinear for every other law.
+
+    Raises
+    ------
+    ConfigurationError
+        If ``reference`` is not one of :data:`REFERENCES`.
+    """
+    if reference not in REFERENCES:
+        raise ConfigurationError(f"--reference {reference!r} is invalid; allowed: {', '.join(REFERENCES)}")
+    if reference != "auto":
+        return reference
+    return "linear" if contact_law_name(desc, o) == "kalker" else "nonlinear"
+
+
+def _contact_sources(desc, o: RunOptions) -> dict:
+    """``{contact instance: FMU path}`` after the ``--contact`` replacement."""
+    replaced = contact_fmu(o.ssp, o.contact)
+    return {c.name: (replaced or c.source) for c in desc.components if c.name.startswith("contact")}
+
+
+def contact_forces(desc, o: RunOptions) -> list:
+    """The force function of each contact instance, from the FMU that runs it.
+
+    Each FMU's slave class is loaded from the FMU's own resources and set up with the
+    instance's parameter bindings (those it declares, plus ``V``), as the master sets it
+    up; its contact law is then called as a function: our ``ContactSlave`` FMUs wrap a
+    :class:`cosim.physics.contact.ContactLaw` (``slave.law.evaluate``), a user's law
+    written to ``docs/contact_template.py`` has ``slave.law(q, rail) -> (F, J, J_rail)``
+    (:func:`cosim.reference.nonlinear.force_from_template`). Ordered contact1, contact2, ...
+    """
+    sources = _contact_sources(desc, o)
+    changed = parameter_bindings(desc, o.parameters) if o.parameters else {}
+    forces = []
+    for name in sorted(sources, key=lambda n: int(n[len("contact"):] or 0)):
+        values = {**desc.component(name).parameters, **changed.get(name, {}), "V": o.speed_kmh / 3.6}
+        forces.append(_fmu_force(Path(sources[name]), name, values))
+    return forces
+
+
+def _fmu_force(fmu: Path, instance: str, values: dict):
+    """Force function of the contact law inside ``fmu`` (see :func:`contact_forces`)."""
+    from cosim.reference.nonlinear import force_from_template
+    slave = _instantiate_slave(fmu, instance)
+    for key, value in values.items():
+        if key in slave.index and any(p.name == key and p.causality == "parameter" for p in slave.ports):
+            slave.set(key, value)
+    slave.exit_initialization_mode()
+    law = slave.law
+    if hasattr(law, "evaluate"):
+        return law
+    if callable(law):
+        return force_from_template(slave)
+    raise ConfigurationError(f"{fmu}: its slave has no contact law to call (a ContactLaw 'law' attribute or "
+                             "a law(q, rail) method, docs/contact_template.py)")
+
+
+def _instantiate_slave(fmu: Path, instance: str):
+    """The FMU's slave class (the pythonfmu script in its resources), instantiated in-process."""
+    from cosim.fmi.slave import ArraySlave
+    with tempfile.TemporaryDirectory(prefix="cosim_ref_") as tmp:
+        try:
+            with zipfile.ZipFile(fmu) as zf:
+                zf.extractall(tmp)
+            res = Path(tmp) / "resources"
+            module = (res / "slavemodule.txt").read_text().strip()
+        except (OSError, zipfile.BadZipFile) as exc:
+            raise ConfigurationError(f"{fmu}: not a pythonfmu FMU with resources/slavemodule.txt ({exc})") from None
+        sys.path.append(str(res))          # modules the slave script imports next to it
+        try:
+            spec = importlib.util.spec_from_file_location(f"_reference_{module}", res / f"{module}.py")
+            mod = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(mod)
+        finally:
+            sys.path.remove(str(res))
+        classes = [c for c in vars(mod).values()
+                   if isinstance(c, type) and issubclass(c, ArraySlave) and c.__module__ == mod.__name__]
+        if not classes:
+            raise ConfigurationError(f"{fmu}: {module}.py defines no ArraySlave subclass")
+        cls = max(classes, key=lambda c: len(c.__mro__))   # pythonfmu's rule: the deepest one
+        return cls(instance_name=f"reference.{instance}", resources=str(res))
 
 
 def default_track_values(pset) -> dict:
@@ -89,6 +209,33 @@ def monolithic_response(pset, speed_kmh: float, stop: float, h_ref: float, track
     return simulate(model, V, h_ref, n, rail=disp, rail_rate=rate, x0=x0)
 
 
+def nonlinear_response(pset, laws, speed_kmh: float, stop: float, h_out: float, track=None,
+                       y0: float = 0.0) -> Table:
+    """The nonlinear reference's response (:mod:`cosim.reference.nonlinear`), sampled every ``h_out``.
+
+    Parameters
+    ----------
+    pset : ParameterSet
+    laws : list
+        Contact law (ContactLaw or force function) per wheelset.
+    speed_kmh, stop, h_out : float
+        Speed (km/h), simulated time and output interval (s).
+    track : dict, optional
+        Track FMU-style parameters; None: perfect rails.
+    y0 : float
+        Initial lateral offset of wheelset 1, m.
+    """
+    from cosim.reference.nonlinear import NonlinearVehicle, initial_state, simulate_nonlinear
+    model = build_model(pset)
+    V = speed_kmh / 3.6
+    irregularity = None
+    if track is not None:
+        from cosim.physics.track import track_from_parameters
+        irregularity = track_from_parameters({**track, "V": V})
+    vehicle = NonlinearVehicle(model, V, laws, irregularity, t_end=stop)
+    return simulate_nonlinear(vehicle, stop, h_out, initial_state(model, V, y0))
+
+
 def nrmse(cosim: Table, mono: Table, signals) -> dict:
     """NRMSE per signal, the monolithic table sampled at the co-simulation's times."""
     t = cosim["time"]
@@ -104,22 +251,31 @@ def nrmse(cosim: Table, mono: Table, signals) -> dict:
     return out
 
 
-def compare(o: RunOptions, signals=None, progress=None) -> dict:
-    """Run both, write the overlay plot and tables into ``o.out``; return the JSON summary."""
+def compare(o: RunOptions, signals=None, progress=None, reference: str = "auto") -> dict:
+    """Run both, write the overlay plot and tables into ``o.out``; return the JSON summary.
+
+    ``reference``: ``auto`` (linear for the linear law, nonlinear otherwise), ``linear`` or
+    ``nonlinear`` (:func:`reference_for`); the JSON names it (``reference``) and the law
+    (``contact_law``).
+    """
     desc = read_ssp(o.ssp)
     vehicle = vehicle_of(desc)
+    which = reference_for(desc, o, reference)
     table, summary = run(o, progress=progress)
-    mono = monolithic(desc, o)
+    mono = monolithic(desc, o, reference=which)
     signals = signals or KEY[vehicle]
     err = nrmse(table, mono, signals)
-    result = {"vehicle": vehicle, "nrmse": err, "max_nrmse": max(err.values()) if err else None,
+    result = {"vehicle": vehicle, "reference": which, "contact_law": contact_law_name(desc, o),
+              "nrmse": err, "max_nrmse": max(err.values()) if err else None,
               "signals": signals, "run": summary}
+    if which == "nonlinear":
+        result["reference_solver"] = {k: mono.meta[k] for k in ("method", "rtol", "nfev", "njev", "nlu")}
     if o.out:
         out = Path(o.out)
         idx = np.searchsorted(mono["time"], table["time"] - 1e-12)
         Table(mono.columns, mono.data[idx], mono.meta).to_csv(out / "monolithic.csv")
         from cosim.studies.plots import time_histories
         result["overlay_png"] = str(time_histories(table, out / "compare.png",
-                                                   f"co-simulation vs monolithic, {o.speed_kmh:g} km/h", overlay=mono))
+                                                   f"co-simulation vs {which} monolithic, {o.speed_kmh:g} km/h", overlay=mono))
         (out / "compare.json").write_text(json.dumps(result, indent=2, default=float))
     return result
