@@ -3,7 +3,9 @@
     .venv/bin/python build_fmus.py
     .venv/bin/python bench/study_nonlinear_reference.py accuracy  [--stop 2] [--laws flange,saturated]
     .venv/bin/python bench/study_nonlinear_reference.py fine      [--stop 2] [--step 1e-4]
-    .venv/bin/python bench/study_nonlinear_reference.py critical  --ssp dist/PowerBogie.ssp --cosim OUT/nonlinear.json
+    .venv/bin/rail-cosim nonlinear-critical dist/PowerBogie.ssp --contact flange --vmin 250 --vmax 450 --grid 5 --tol 4 --out OUT
+    .venv/bin/python bench/study_nonlinear_reference.py critical  --ssp dist/PowerBogie.ssp --vmin 250 --vmax 450 --tol 4
+    .venv/bin/python bench/study_nonlinear_reference.py bifurcation --reference out/nonlinear_reference/critical.json --cosim OUT/nonlinear.json
     .venv/bin/python bench/study_nonlinear_reference.py histories [--stop 10]
 
 ``accuracy``: metro at 15/50/90 km/h on FRA class 5 from a 12 mm offset of wheelset 1 (flange
@@ -11,8 +13,8 @@ in contact), max NRMSE of the key signals at 4/2/1/0.5 ms and the observed order
 ``log2(e(2h)/e(h))``; the reference is integrated once per case. ``fine``: the saturated law at
 50 km/h at one small step. ``critical``: the reference's nonlinear critical speed of the power
 bogie (limit cycles from a large and a small offset on perfect rails, the classification of
-``cosim.studies.nonlinear``) next to a co-simulated ``rail-cosim nonlinear-critical`` JSON, and
-one bifurcation plot with both. ``histories``: seed 001 Fig. 7-like car-body lateral
+``cosim.studies.nonlinear``); ``bifurcation``: next to a co-simulated ``rail-cosim
+nonlinear-critical`` JSON, and one bifurcation plot with both. ``histories``: seed 001 Fig. 7-like car-body lateral
 acceleration at 15/50/90 km/h on class 5 with the flange, both engines on the same track.
 Results go to ``--out`` (default out/nonlinear_reference) as JSON and PNG and are printed.
 """
@@ -94,13 +96,14 @@ def _reference_run(ssp, law, speed, offset, stop, window_s):
             "amplitude_mm": 1e3 * c["amplitude"], "persists": c["persists"], "frequency_hz": c["frequency_hz"]}
 
 
-def critical(ssp, cosim_json, law, stop, window_s, tol, out):
-    co = json.loads(Path(cosim_json).read_text())
-    large_offset, small_offset = co["offset_m"], co["small_offset_m"]
-    lo, hi = co["bracket_kmh"] if co.get("bracket_kmh") else (250.0, 450.0)
-    lo, hi = lo - 20.0, hi + 20.0
+def critical(ssp, law, stop, window_s, tol, lo, hi, n_grid=5):
+    """The reference's nonlinear critical speed: offsets as ``nonlinear-critical``'s defaults
+    (flange clearance + 1 mm, 0.5 mm), a grid from ``lo`` to ``hi`` km/h, then bisection."""
+    from cosim import params
+    from cosim.physics.contact import contact_params_metro
+    large_offset, small_offset = contact_params_metro(params.load("metro"), 1.0).delta + 1e-3, 5e-4
     runs = []
-    for v in np.linspace(lo, hi, 5):
+    for v in np.linspace(lo, hi, n_grid):
         runs += [_reference_run(ssp, law, float(v), off, stop, window_s) for off in (large_offset, small_offset)]
     large = sorted((r for r in runs if r["start"] == "large"), key=lambda r: r["speed_kmh"])
     a = max((r["speed_kmh"] for r in large if not r["persists"]), default=lo)
@@ -112,13 +115,22 @@ def critical(ssp, cosim_json, law, stop, window_s, tol, out):
         a, b = (a, m) if r["persists"] else (m, b)
         print(f"  reference {m:.2f} km/h persists={r['persists']} amplitude {r['amplitude_mm']:.2f} mm", flush=True)
     v_ref = 0.5 * (a + b)
-    res = {"reference_critical_kmh": v_ref, "reference_bracket_kmh": [a, b], "reference_runs": runs,
-           "cosim_critical_kmh": co["nonlinear_critical_speed_kmh"], "cosim_bracket_kmh": co.get("bracket_kmh"),
+    print(f"reference nonlinear critical speed {v_ref:.1f} km/h (bracket {a:.1f}-{b:.1f})", flush=True)
+    return {"reference_critical_kmh": v_ref, "reference_bracket_kmh": [a, b], "offset_m": large_offset,
+            "small_offset_m": small_offset, "reference_runs": runs}
+
+
+def bifurcation(reference_json, cosim_json, out):
+    """Both critical speeds side by side and one bifurcation plot with both engines."""
+    ref, co = json.loads(Path(reference_json).read_text()), json.loads(Path(cosim_json).read_text())
+    v_ref, v_co = ref["reference_critical_kmh"], co["nonlinear_critical_speed_kmh"]
+    res = {"reference_critical_kmh": v_ref, "reference_bracket_kmh": ref["reference_bracket_kmh"],
+           "cosim_critical_kmh": v_co, "cosim_bracket_kmh": co.get("bracket_kmh"),
            "linear_critical_kmh": co.get("linear_critical_speed_kmh"),
-           "difference_percent": 100 * (co["nonlinear_critical_speed_kmh"] - v_ref) / v_ref}
-    _bifurcation_plot(co, runs, v_ref, out / "bifurcation_reference_vs_cosim.png")
-    print(f"nonlinear critical speed: reference {v_ref:.1f} km/h (bracket {a:.1f}-{b:.1f}), co-simulation "
-          f"{co['nonlinear_critical_speed_kmh']:.1f} km/h: {res['difference_percent']:+.2f} %", flush=True)
+           "difference_percent": 100 * (v_co - v_ref) / v_ref}
+    _bifurcation_plot(co, ref["reference_runs"], v_ref, out / "bifurcation_reference_vs_cosim.png")
+    print(f"nonlinear critical speed: reference {v_ref:.1f} km/h, co-simulation {v_co:.1f} km/h: "
+          f"{res['difference_percent']:+.2f} %", flush=True)
     return res
 
 
@@ -175,12 +187,15 @@ def histories(ssp, stop, out):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("what", choices=("accuracy", "fine", "critical", "histories"))
+    ap.add_argument("what", choices=("accuracy", "fine", "critical", "bifurcation", "histories"))
     ap.add_argument("--ssp", default=str(ROOT / "dist" / "MetroVehicle.ssp"))
     ap.add_argument("--laws", default="flange,saturated")
     ap.add_argument("--stop", type=float, default=None)
     ap.add_argument("--step", type=float, default=1e-4)
-    ap.add_argument("--cosim", help="nonlinear-critical JSON of the co-simulation (critical)")
+    ap.add_argument("--cosim", help="nonlinear-critical JSON of the co-simulation (bifurcation)")
+    ap.add_argument("--reference", help="critical.json of this script (bifurcation)")
+    ap.add_argument("--vmin", type=float, default=250.0)
+    ap.add_argument("--vmax", type=float, default=450.0)
     ap.add_argument("--window", type=float, default=1.0)
     ap.add_argument("--tol", type=float, default=2.0)
     ap.add_argument("--out", default="out/nonlinear_reference")
@@ -192,7 +207,9 @@ def main(argv=None):
     elif a.what == "fine":
         res = fine(a.ssp, a.stop or 2.0, a.step)
     elif a.what == "critical":
-        res = critical(a.ssp, a.cosim, "flange", a.stop or 6.0, a.window, a.tol, out)
+        res = critical(a.ssp, "flange", a.stop or 6.0, a.window, a.tol, a.vmin, a.vmax)
+    elif a.what == "bifurcation":
+        res = bifurcation(a.reference, a.cosim, out)
     else:
         res = histories(a.ssp, a.stop or 10.0, out)
     (out / f"{a.what}.json").write_text(json.dumps(res, indent=2, default=float))

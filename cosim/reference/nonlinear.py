@@ -46,7 +46,7 @@ RTOL = 1e-6
 ATOL_POS = 1e-9
 ATOL_VEL = 1e-8
 #: bound on the NRMSE change when RTOL and the ATOLs are halved (stated and tested)
-TOLERANCE_BOUND = 1e-4
+TOLERANCE_BOUND = 1e-5
 #: grid of the track splines, s (the shortest wavelength, 1.5 m, takes 15 ms at 360 km/h)
 TRACK_GRID = 2.5e-4
 #: forward-difference steps of the contact Jacobian on (positions, velocities)
