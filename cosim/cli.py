@@ -215,7 +215,7 @@ def cmd_compare(args) -> int:
     o = _run_options(args)
     bar = _steps_bar(o)
     try:
-        res = compare(o, progress=bar.update)
+        res = compare(o, progress=bar.update, reference=args.reference)
     finally:
         bar.close()
     if args.json:
@@ -226,7 +226,8 @@ def cmd_compare(args) -> int:
         for note in res.get("notes", []):
             print(f"  note: {note}")
         mx = res["max_nrmse"]
-        print(f"max NRMSE {f'{100 * mx:.3f} %' if mx is not None else 'none'}; overlay {res.get('overlay_png')}")
+        print(f"max NRMSE {f'{100 * mx:.3f} %' if mx is not None else 'none'} against the {res['reference']} "
+              f"reference; overlay {res.get('overlay_png')}")
     return 0
 
 
@@ -542,8 +543,11 @@ def build_parser() -> argparse.ArgumentParser:
     _cosim_opts(p, "out/run")
     p.set_defaults(func=cmd_run)
 
-    p = sub.add_parser("compare", help="co-simulation against the monolithic linear model (NRMSE)")
+    p = sub.add_parser("compare", help="co-simulation against the monolithic linear or nonlinear model (NRMSE)")
     _cosim_opts(p, "out/compare")
+    p.add_argument("--reference", choices=("auto", "linear", "nonlinear"), default="auto",
+                   help="monolithic reference: auto (default: linear for the kalker law, nonlinear otherwise), "
+                        "linear or nonlinear")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("cosim-critical", help="linear critical speed from co-simulated decay runs alone (no eigenvalues)")
