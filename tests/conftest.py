@@ -2,6 +2,12 @@
 import os
 import sys
 
+# The models' matrices are small (<= 62 states): a threaded BLAS only adds contention on a
+# 2-core machine (expm measured 0.1 ms single-threaded vs 26 ms threaded under load). Set
+# before numpy is first imported; subprocesses of the tests inherit it.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import pytest
 
 _EXIT = {}
