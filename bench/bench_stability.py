@@ -32,6 +32,8 @@ from cosim.studies.sweeps import SEARCH_KMH
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from benchutil import cpu, cpu_share, load  # noqa: E402
 
+#: the libraries any eigenvalue code here starts with (eigen-solver, root finder)
+LIBS = "import numpy, scipy.linalg, scipy.optimize"
 CLI_SWEEP = ["sweep", "--vehicle", "power-bogie", "--param", "K_my", "--json", "--workers", "2",
              "--values", ",".join(f"{v:.6g}" for v in np.geomspace(1e4, 5e5, 20))]
 
@@ -87,19 +89,22 @@ def sweep_wall(n_values: int, repeat: int) -> None:
 
 def cli_sweep(repeat: int) -> None:
     values = [float(v) for v in CLI_SWEEP[-1].split(",")]
-    model_work, start, cli = [], [], []
+    model_work, start, start_libs, cli = [], [], [], []
     for _ in range(repeat):
         t0 = time.perf_counter()
         for v in values:
             critical_speed(build_model(params.load("power-bogie", overrides={"K_my": v})), *SEARCH_KMH["power-bogie"])
         model_work.append(time.perf_counter() - t0)
         start.append(_wall(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True)))
+        start_libs.append(_wall(lambda: subprocess.run([sys.executable, "-c", LIBS], check=True)))
         cli.append(_wall(lambda: subprocess.run([sys.executable, "-m", "cosim", *CLI_SWEEP], check=True,
                                                 stdout=subprocess.DEVNULL)))
-    w, s, c = (statistics.median(x) for x in (model_work, start, cli))
+    w, s, sl, c = (statistics.median(x) for x in (model_work, start, start_libs, cli))
     print(f"rail-cosim sweep of 20 values (median of {repeat}; {load()}):")
-    print(f"  command {c:5.2f} s | eigenvalue work {w:5.2f} s + interpreter start {s:5.2f} s = {w + s:5.2f} s | "
+    print(f"  command {c:5.2f} s | eigenvalue work {w:5.2f} s + bare interpreter start {s:5.2f} s = {w + s:5.2f} s: "
           f"ratio {c / (w + s):4.2f} (target <= 2)")
+    print(f"  with the start of an interpreter that has imported what the eigenvalue work needs "
+          f"({LIBS[7:]}: {sl:5.2f} s): ratio {c / (w + sl):4.2f}")
 
 
 if __name__ == "__main__":

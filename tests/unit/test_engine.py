@@ -86,11 +86,11 @@ def test_workers_do_not_inherit_fmu_resource_folders(tmp_path, monkeypatch):
 
 
 def test_choice_weighs_start_up_against_the_work():
-    """Seed 000's numbers: 20 searches of 12 ms stay here, 24 co-simulations of 2.5 s go to the
-    cluster; once a cluster runs, a batch pays no start-up; one worker never starts one."""
+    """Seed 000's numbers: a sweep of 20 searches of 12 ms stays here, its 240 go to a cluster, and
+    so do 24 co-simulations of 2.5 s; a running cluster costs no start-up; one worker never starts one."""
     assert not engine.choose(20, 0.012, 2).parallel
-    assert engine.choose(24, 2.5, 2).parallel
-    assert not engine.choose(240, 0.012, 2).parallel and engine.choose(240, 0.012, 2, running=True).parallel
+    assert engine.choose(240, 0.012, 2).parallel and engine.choose(24, 2.5, 2).parallel
+    assert not engine.choose(30, 0.012, 2).parallel and engine.choose(30, 0.012, 2, running=True).parallel
     assert not engine.choose(1000, 10.0, 1).parallel
     c = engine.choose(20, 0.012, 2)
     assert "20 cases x 12 ms estimated = 240 ms here" in c.reason and "2-worker cluster" in c.reason
