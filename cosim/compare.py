@@ -18,8 +18,6 @@ from __future__ import annotations
 import importlib.util
 import json
 import sys
-import tempfile
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -136,29 +134,45 @@ def _fmu_force(fmu: Path, instance: str, values: dict):
 
 
 def _instantiate_slave(fmu: Path, instance: str):
-    """The FMU's slave class (the pythonfmu script in its resources), instantiated in-process."""
-    from cosim.fmi.slave import ArraySlave
-    with tempfile.TemporaryDirectory(prefix="cosim_ref_") as tmp:
-        try:
-            with zipfile.ZipFile(fmu) as zf:
-                zf.extractall(tmp)
-            res = Path(tmp) / "resources"
-            module = (res / "slavemodule.txt").read_text().strip()
-        except (OSError, zipfile.BadZipFile) as exc:
-            raise ConfigurationError(f"{fmu}: not a pythonfmu FMU with resources/slavemodule.txt ({exc})") from None
+    """The FMU's slave class (the pythonfmu script in its resources), instantiated in-process.
+
+    Our FMUs are isolated (:mod:`cosim.fmi.isolate`): ``slavemodule.txt`` names a bootstrap whose
+    class builds the real slave from the FMU's own private copy of the code, so classes are
+    found as pythonfmu finds them (a base named ``Fmi2Slave``, the longest MRO), not by
+    ``issubclass`` of this process's ``ArraySlave``.
+    """
+    from cosim.master.archive import ArchiveError, extract
+    try:
+        tmp = extract(fmu, prefix="cosim-ref-")
+    except ArchiveError as exc:
+        raise ConfigurationError(f"{fmu}: cannot unpack the FMU ({exc})") from None
+    res = tmp.path / "resources"
+    try:
+        module = (res / "slavemodule.txt").read_text().strip()
         sys.path.append(str(res))          # modules the slave script imports next to it
         try:
             spec = importlib.util.spec_from_file_location(f"_reference_{module}", res / f"{module}.py")
             mod = importlib.util.module_from_spec(spec)
             spec.loader.exec_module(mod)
         finally:
-            sys.path.remove(str(res))
-        classes = [c for c in vars(mod).values()
-                   if isinstance(c, type) and issubclass(c, ArraySlave) and c.__module__ == mod.__name__]
+            if str(res) in sys.path:       # the bootstrap may have taken it off already
+                sys.path.remove(str(res))
+        classes = [c for c in vars(mod).values() if isinstance(c, type) and c.__module__ == mod.__name__
+                   and any(b.__name__ == "Fmi2Slave" for b in c.__mro__[1:])]
         if not classes:
-            raise ConfigurationError(f"{fmu}: {module}.py defines no ArraySlave subclass")
+            raise ConfigurationError(f"{fmu}: {module}.py defines no Fmi2Slave subclass")
         cls = max(classes, key=lambda c: len(c.__mro__))   # pythonfmu's rule: the deepest one
-        return cls(instance_name=f"reference.{instance}", resources=str(res))
+        slave = cls(instance_name=f"reference.{instance}", resources=str(res))
+    except OSError as exc:
+        tmp.cleanup()
+        raise ConfigurationError(f"{fmu}: not a pythonfmu FMU with resources/slavemodule.txt ({exc})") from None
+    except BaseException:
+        tmp.cleanup()
+        raise
+    # the slave reads its data files (parameter sets) later, at initialisation: the folder
+    # lives as long as the slave and is removed with it (or at exit)
+    slave._reference_extraction = tmp
+    return slave
 
 
 def default_track_values(pset) -> dict:
