@@ -176,6 +176,10 @@ def cmd_run(args) -> int:
     else:
         print(f"{summary['steps']} steps of {o.step:g} s with {o.algorithm}; results in {o.out}/results.csv, "
               f"plot {summary.get('plot')}")
+        w, fade = summary["rms_window_s"], summary["track_fade_in_end_s"]
+        print(f"summary.json 'rms' covers {w[0]:g}-{w[1]:g} s, the whole run"
+              + ("" if fade is None else f" (the track fades in over its first {summary['track_fade_in_m']:g} m, "
+                                         f"0-{fade:.2f} s)"))
     return 0
 
 
@@ -270,6 +274,9 @@ def cmd_ride(args) -> int:
                   + ("" if r["linearly_stable"] else f"  LINEARLY UNSTABLE here ({r['least_stable_mode']}, "
                      f"growth {r['max_growth_rate_1_per_s']:+.3f} 1/s): the response grows, not a comfort value"))
         print(f"(m/s^2, m; Sperling Wz; EN 12299 weighted RMS m/s^2) written to {args.out}")
+        print("statistics cover (s): " + ", ".join(
+            f"{r['speed_kmh']:g} km/h {r['statistics_window_s'][0]:.2f}-{r['statistics_window_s'][1]:g}"
+            for r in res["speeds"] if "statistics_window_s" in r) + " (after the settle time and the track's fade-in)")
     return _report_failures(res)
 
 

@@ -188,6 +188,14 @@ def build_system(o: RunOptions):
     return system, dropped
 
 
+def _statistics_window(table, o: RunOptions) -> dict:
+    """What ``rms`` covers: the whole run, which includes the track's fade-in (start from rest)."""
+    from cosim.physics.track import FADE_IN_M
+    V = o.speed_kmh / 3.6
+    return {"rms_window_s": [float(table["time"][0]), float(table["time"][-1])],
+            "track_fade_in_m": FADE_IN_M, "track_fade_in_end_s": FADE_IN_M / V if V > 0 else None}
+
+
 def run(o: RunOptions, progress=None):
     """Run the co-simulation; write CSV/JSON/plots into ``o.out``; return (table, summary)."""
     system, dropped = build_system(o)
@@ -201,7 +209,8 @@ def run(o: RunOptions, progress=None):
     summary = {"ssp": str(o.ssp), "speed_kmh": o.speed_kmh, "stop_s": o.stop, "step_s": o.step,
                "algorithm": o.algorithm, "contact": o.contact or "as in the SSP", "steps": res.steps,
                "dropped_bindings": dropped, **res.info,
-               "rms": {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]}}
+               "rms": {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]},
+               **_statistics_window(table, o)}
     if out:
         out.mkdir(parents=True, exist_ok=True)
         table.to_csv(out / "results.csv")

@@ -18,6 +18,7 @@ from cosim.fmi.ports import Port
 from cosim.fmi.slave import ArraySlave, as_index
 from cosim.physics.interface import ForceInterface
 from cosim.physics.kinematics import linear_jacobian
+from cosim.physics.track import FADE_IN_M
 
 _UNITS_Q = {"y": "m", "z": "m", "phi": "rad", "theta": "rad", "psi": "rad"}
 _UNITS_F = {"Fx": "N", "Fy": "N", "Fz": "N", "Mx": "N m", "My": "N m", "Mz": "N m"}
@@ -278,14 +279,17 @@ class TrackSlave(VehicleSlave):
                   Port("seed", "parameter", type="Integer", description="seed of the realisation (>= 0)", start=1),
                   Port("n_waves", "parameter", type="Integer", description="sinusoids per direction", start=2000),
                   Port("wavelength_min", "parameter", "m", "shortest wavelength", start=1.5),
-                  Port("wavelength_max", "parameter", "m", "longest wavelength", start=300.0)]
+                  Port("wavelength_max", "parameter", "m", "longest wavelength", start=300.0),
+                  Port("fade_in", "parameter", "m", "distance run over which the rails fade in from zero "
+                                                    "(start from rest, cosim.physics.track)", start=FADE_IN_M)]
         ports += [Port(f"x_wheelset{k}", "parameter", "m", f"longitudinal position of wheelset {k} (forward +)", start=x)
                   for k, x in enumerate(xs, start=1)]
         return ports
 
     PARAM_RANGES = {"track_class": (1, 8, "1 <= track_class <= 8 (FRA 1..6, 6 the best; 7/8 German low/high)"),
                     "n_waves": (2, 100000, "2 <= n_waves <= 100000"),
-                    "V": (0.0, 1000.0, "0 <= V <= 1000 m/s")}
+                    "V": (0.0, 1000.0, "0 <= V <= 1000 m/s"),
+                    "fade_in": (0.0, 1e4, "0 <= fade_in <= 10000 m")}
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
@@ -296,7 +300,7 @@ class TrackSlave(VehicleSlave):
 
     def setup(self):
         from cosim.physics.track import RailStream, track_from_parameters
-        names = ["V", "track_class", "seed", "n_waves", "wavelength_min", "wavelength_max"] + \
+        names = ["V", "track_class", "seed", "n_waves", "wavelength_min", "wavelength_max", "fade_in"] + \
                 [f"x_wheelset{k}" for k in range(1, N_TRACK_WHEELSETS + 1)]
         self.stream = RailStream(track_from_parameters({n: self.get(n) for n in names}), self.time)
         self._write()

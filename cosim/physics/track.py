@@ -19,6 +19,19 @@ spectrum it doubles the variance (see the document).
 Position along the track: a wheelset at longitudinal position ``x_k`` (m, positive
 forward) is at ``s = V t + x_k`` at time t, so a trailing wheelset sees what the leading
 one saw ``(x_1 - x_k)/V`` earlier.
+
+Start from rest (fade-in): the realisation is not zero at ``s = x_k`` (class 5, seed 1: the
+rail is 26.9 mm high under wheelset 1), so a vehicle put on it at t = 0 gets a step. The rails
+seen by every wheelset are therefore multiplied by a taper ``w(d)`` of the distance run,
+``d = V t``: the quintic smoothstep ``w = 10 x^3 - 15 x^4 + 6 x^5``, ``x = d / fade_in``,
+which is 0 at d = 0 and 1 from ``d = fade_in`` on (default :data:`FADE_IN_M` = 10 m: 0.4 s at 90 km/h, 2.4 s at 15 km/h), with
+zero first and second derivatives at both ends, so rail position, rate and acceleration all
+start at exactly zero and join the untapered track smoothly. Rates and accelerations include
+the taper's own derivatives (``d(w u)/dt = w u' + V w_d u``, ...). Beyond ``fade_in`` the
+rails are the untapered realisation, so the PSD there is unchanged. The taper belongs to the
+rails under the wheelsets (:meth:`TrackIrregularity.rails_at_times`, :class:`RailStream`:
+the track FMU and the monolithic runs alike); :meth:`TrackIrregularity.at_positions` is the
+untapered irregularity.
 """
 from __future__ import annotations
 
@@ -52,6 +65,8 @@ TRACK_CLASSES = "FRA class 1..6 (integer, 6 best), 7 = German low / 8 = German h
 #: default number of sinusoids and wavelength range (m)
 DEFAULT_N_WAVES = 2000
 WAVELENGTH_MIN, WAVELENGTH_MAX = 1.5, 300.0
+#: default fade-in distance, m: the vehicle runs this far before the irregularity is complete
+FADE_IN_M = 10.0
 _CHUNK = 2_000_000  # max elements of one (positions x waves) block
 _HORNER_MIN = 128   # positions from which the Horner evaluation is used
 
@@ -275,6 +290,49 @@ def _check_number(key, v, ok, allowed):
         raise ParameterError(_SOURCE, key, v, allowed)
 
 
+def fade_weights(d, fade_in: float):
+    """The fade-in taper and its derivatives at distances run ``d`` (m).
+
+    Parameters
+    ----------
+    d : array_like
+        Distance run since t = 0, m.
+    fade_in : float
+        Taper length, m (0: no taper).
+
+    Returns
+    -------
+    w, w_d, w_dd : ndarray
+        ``w(d)`` (-), ``dw/dd`` (1/m), ``d2w/dd2`` (1/m^2); quintic smoothstep.
+    """
+    d = np.asarray(d, dtype=float)
+    if fade_in <= 0:
+        return np.ones_like(d), np.zeros_like(d), np.zeros_like(d)
+    x = np.clip(d / fade_in, 0.0, 1.0)
+    inside = (d > 0) & (d < fade_in)
+    w = x**3 * (10 - 15 * x + 6 * x**2)
+    w_d = np.where(inside, 30 * x**2 * (1 - x) ** 2 / fade_in, 0.0)
+    w_dd = np.where(inside, 60 * x * (1 - x) * (1 - 2 * x) / fade_in**2, 0.0)
+    return w, w_d, w_dd
+
+
+def apply_fade(rails, t, V: float, fade_in: float):
+    """Taper rails ``[y, z, y_dot, z_dot(, y_ddot, z_ddot)]`` (last axis) at times ``t`` (s).
+
+    ``rails`` has shape (..., n_wheelsets, 4 or 6) with the time axis first (or no time axis
+    for a scalar ``t``); returns the tapered copy (module docstring: product rule in time).
+    """
+    w, w_d, w_dd = fade_weights(V * np.asarray(t, dtype=float), fade_in)
+    w, w_d, w_dd = (np.reshape(a, np.shape(a) + (1, 1)) for a in (w, w_d, w_dd))   # over wheelsets, directions
+    u, du = rails[..., 0:2], rails[..., 2:4]
+    out = np.empty_like(rails)
+    out[..., 0:2] = w * u
+    out[..., 2:4] = w * du + V * w_d * u
+    if rails.shape[-1] == 6:
+        out[..., 4:6] = w * rails[..., 4:6] + 2 * V * w_d * du + V * V * w_dd * u
+    return out
+
+
 class TrackIrregularity:
     """Lateral alignment and vertical profile under each wheelset.
 
@@ -296,11 +354,14 @@ class TrackIrregularity:
         Wavelength range, m (default 1.5 .. 300).
     amplitude : {"deterministic", "gaussian"}, optional
         See :func:`realise`.
+    fade_in : float, optional
+        Distance run over which the rails under the wheelsets fade in from zero, m (default
+        :data:`FADE_IN_M`; 0: the realisation from t = 0, a step at the start).
     """
 
     def __init__(self, track_class, seed, V, wheelset_x, n_waves=DEFAULT_N_WAVES,
                  wavelength_min=WAVELENGTH_MIN, wavelength_max=WAVELENGTH_MAX,
-                 amplitude="deterministic"):
+                 amplitude="deterministic", fade_in=FADE_IN_M):
         self.track_class = _track_class(track_class)
         ok_seed = isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) and seed >= 0
         if not ok_seed:
@@ -309,7 +370,8 @@ class TrackIrregularity:
         x = np.asarray(wheelset_x, dtype=float).reshape(-1)
         if x.size == 0 or not np.all(np.isfinite(x)):
             raise ParameterError(_SOURCE, "wheelset_x", wheelset_x, "one or more finite positions, m")
-        self.seed, self.V, self.wheelset_x = int(seed), float(V), x
+        _check_number("fade_in", fade_in, lambda v: 0 <= v <= 1e4, "0 <= fade_in <= 10000 m")
+        self.seed, self.V, self.wheelset_x, self.fade_in = int(seed), float(V), x, float(fade_in)
         rng_y, rng_z = (np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(2))
         grid = dict(n_waves=n_waves, wavelength_min=wavelength_min, wavelength_max=wavelength_max,
                     amplitude=amplitude)
@@ -338,8 +400,14 @@ class TrackIrregularity:
         """Track position of each wheelset at time t (s): ``V t + x_k`` (m)."""
         return self.V * float(t) + self.wheelset_x
 
+    def fade_end_s(self) -> float:
+        """Time at which the fade-in is complete, s (0 with no taper; inf at V = 0)."""
+        if self.fade_in <= 0:
+            return 0.0
+        return self.fade_in / self.V if self.V > 0 else math.inf
+
     def rails_at(self, t: float) -> np.ndarray:
-        """``[y_r, z_r, y_r_dot, z_r_dot]`` (m, m, m/s, m/s) per wheelset at time t (s).
+        """``[y_r, z_r, y_r_dot, z_r_dot]`` (m, m, m/s, m/s) per wheelset at time t (s), faded in.
 
         Returns
         -------
@@ -359,18 +427,20 @@ class TrackIrregularity:
         """
         s = self.positions(t)
         out = np.empty((self.n_wheelsets, 6))
-        out[:, :4] = self.rails_at(t)
+        out[:, :4] = self.rails_at_times(np.array([float(t)]), fade=False)[0]
         out[:, 4] = self.V**2 * self.lateral.second_derivative(s)
         out[:, 5] = self.V**2 * self.vertical.second_derivative(s)
-        return out
+        return apply_fade(out, float(t), self.V, self.fade_in)
 
-    def rails_at_times(self, ts) -> np.ndarray:
+    def rails_at_times(self, ts, fade: bool = True) -> np.ndarray:
         """Vectorised :meth:`rails_at`.
 
         Parameters
         ----------
         ts : array_like (n_t,)
             Times, s.
+        fade : bool, optional
+            Apply the fade-in taper (default); False: the untapered realisation.
 
         Returns
         -------
@@ -381,7 +451,7 @@ class TrackIrregularity:
         s = self.V * ts[:, None] + self.wheelset_x[None, :]
         out = self.at_positions(s.reshape(-1)).reshape(ts.size, self.n_wheelsets, 4)
         out[..., 2:] *= self.V
-        return out
+        return apply_fade(out, ts, self.V, self.fade_in) if fade else out
 
 
 def _as_int(v):
@@ -399,7 +469,7 @@ def track_from_parameters(values) -> TrackIrregularity:
     values : mapping
         ``V`` (m/s), ``track_class``, ``seed`` and ``x_wheelset1``, ``x_wheelset2``, ...
         (m, consecutive from 1); optional ``n_waves``, ``wavelength_min``,
-        ``wavelength_max`` (m), ``amplitude``. Integral floats are accepted for the
+        ``wavelength_max``, ``fade_in`` (m), ``amplitude``. Integral floats are accepted for the
         integers. Other keys are ignored.
 
     Returns
@@ -416,7 +486,7 @@ def track_from_parameters(values) -> TrackIrregularity:
         if key not in values:
             raise ParameterError(_SOURCE, key, None, "a value (required)")
     optional = {key: _as_int(values[key]) if key == "n_waves" else values[key]
-                for key in ("n_waves", "wavelength_min", "wavelength_max", "amplitude") if key in values}
+                for key in ("n_waves", "wavelength_min", "wavelength_max", "amplitude", "fade_in") if key in values}
     return TrackIrregularity(_as_int(values["track_class"]), _as_int(values["seed"]),
                              values["V"], xs, **optional)
 
@@ -480,13 +550,16 @@ class RailStream:
         self.t, self.count = t + h, self.count + 1
 
     def values(self) -> np.ndarray:
-        """``[y_r, z_r, y_r_dot, z_r_dot, y_r_ddot, z_r_ddot]`` per wheelset (n_wheelsets, 6)."""
+        """``[y_r, z_r, y_r_dot, z_r_dot, y_r_ddot, z_r_ddot]`` per wheelset (n_wheelsets, 6), faded in."""
         c = self._c.view(float)                 # (2 directions, 2 n_waves): Re, Im interleaved
         if self._shared:
             out = self._weights[0] @ c.T        # (3 n_ws, 2): rows (wheelset, quantity), direction
         else:
             out = np.stack([wt @ cd for wt, cd in zip(self._weights, c)], axis=1)
-        return out.reshape(-1, 6)
+        out = out.reshape(-1, 6)
+        if self.track.V * self.t < self.track.fade_in:      # beyond the taper: nothing to do
+            out = apply_fade(out, self.t, self.track.V, self.track.fade_in)
+        return out
 
     def __deepcopy__(self, memo):
         # FMU state snapshots: only the phasors and the clock change; the track, the weights

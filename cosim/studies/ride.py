@@ -9,8 +9,10 @@ One case = one vehicle response at one speed on one track realisation:
 
 Both give the same labelled table (``carbody.y``, ``carbody.y_ddot``, ...), so the metrics
 below are computed by the same code. Accelerations are those of the car body's centre of
-mass (the seed's ``std(y_c_ddot)``); the first ``settle_s`` seconds (start from rest on an
-irregular track) are left out of every statistic.
+mass (the seed's ``std(y_c_ddot)``). Every statistic covers the window from
+``max(settle_s, fade-in end)`` to the end of the run (:meth:`RideCase.window`): the track
+fades in from zero over :data:`cosim.physics.track.FADE_IN_M` metres (10 m: 2.4 s at 15 km/h,
+0.4 s at 90 km/h), and the first ``settle_s`` = 1 s is left out in any case.
 """
 from __future__ import annotations
 
@@ -53,6 +55,13 @@ class RideCase:
         extra = "".join(f", {k}={v:g}" for k, v in self.parameters.items())
         return f"{self.engine} {self.speed_kmh:g} km/h{extra}"
 
+    def window(self) -> tuple[float, float]:
+        """The time window every statistic covers, s: from the later of ``settle_s`` and the end
+        of the track's fade-in (:data:`cosim.physics.track.FADE_IN_M` at this speed) to ``stop``."""
+        from cosim.physics.track import FADE_IN_M
+        fade_end = FADE_IN_M / (self.speed_kmh / 3.6) if self.speed_kmh > 0 else float("inf")
+        return max(self.settle_s, fade_end), self.stop
+
 
 def validate(case: RideCase) -> None:
     """Clear errors for every option before any case runs."""
@@ -61,9 +70,11 @@ def validate(case: RideCase) -> None:
     if case.track_class not in range(1, 9):
         raise ConfigurationError(f"--track-class {case.track_class!r} is invalid; allowed: 1..6 (FRA; 6 is the best), "
                                  "7 German low, 8 German high disturbance")
-    if not (0 <= case.settle_s and case.stop - case.settle_s >= MIN_ANALYSED_S):
-        raise ConfigurationError(f"--stop {case.stop!r} s is too short; allowed: >= settle time {case.settle_s:g} s "
-                                 f"+ {MIN_ANALYSED_S:g} s (the Sperling PSD needs {MIN_ANALYSED_S:g} s)")
+    start = case.window()[0]
+    if not (0 <= case.settle_s and case.stop - start >= MIN_ANALYSED_S):
+        raise ConfigurationError(f"--stop {case.stop!r} s is too short at {case.speed_kmh:g} km/h; allowed: >= "
+                                 f"{start + MIN_ANALYSED_S:g} s (statistics start at {start:g} s, after the settle "
+                                 f"time and the track's fade-in, and the Sperling PSD needs {MIN_ANALYSED_S:g} s)")
     if case.ssp is None and case.engine == "cosim":
         raise ConfigurationError("--engine cosim needs a system (--system PATH.ssp, built by `python build_fmus.py`)")
     from cosim.runner import validate as validate_run
@@ -150,11 +161,13 @@ def linear_stability(case: RideCase) -> dict:
 def ride_case(case: RideCase) -> dict:
     """Run one case (inside a worker): metrics, and optionally decimated series for plots."""
     table = response(case)
-    out = {"case": asdict(case), "metrics": {**metrics(table, case.settle_s), **linear_stability(case)}}
+    start, stop = case.window()
+    out = {"case": asdict(case), "metrics": {**metrics(table, start), **linear_stability(case),
+                                             "statistics_window_s": [start, stop]}}
     if case.keep_series:
         from cosim.studies import comfort
         fs = 1.0 / float(np.median(np.diff(table["time"])))
-        keep = table["time"] >= case.settle_s - 1e-12
+        keep = table["time"] >= start - 1e-12
         f, G = comfort.acceleration_psd(table["carbody.y_ddot"][keep], fs)
         fv, Gv = comfort.acceleration_psd(table["carbody.z_ddot"][keep], fs)
         step = max(1, int(round(fs / 200)))       # 200 Hz is plenty for the time-history plot

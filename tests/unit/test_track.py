@@ -94,7 +94,7 @@ def test_same_seed_same_track_and_seeds_independent():
 def test_delays_between_wheelsets_are_exact():
     V = 25.0
     track = tr.TrackIrregularity(3, 7, V, METRO_X)
-    t = np.linspace(0.0, 3.0, 301)
+    t = np.linspace(track.fade_end_s(), 3.0, 301)      # once faded in, every wheelset runs on one track
     lead = track.rails_at_times(t)[:, 0]
     for k, x in enumerate(METRO_X):
         delay = (METRO_X[0] - x) / V
@@ -106,13 +106,13 @@ def test_delays_between_wheelsets_are_exact():
 def test_rail_velocities_are_V_times_slope():
     V, h = 25.0, 1e-5
     track = tr.TrackIrregularity(2, 1, V, METRO_X)
-    t = np.linspace(0.3, 2.0, 50)
+    t = np.linspace(0.5, 2.0, 50)                      # after the 0.4 s fade-in
     r, rp, rm = (track.rails_at_times(t + d) for d in (0.0, h, -h))
     fd = (rp[..., :2] - rm[..., :2]) / (2 * h)
     scale = np.abs(r[..., 2:]).max()
     np.testing.assert_allclose(r[..., 2:], fd, rtol=0, atol=1e-6 * scale)
     slopes = track.at_positions(V * t[0] + np.array(METRO_X))[:, 2:]
-    np.testing.assert_allclose(r[0, :, 2:], V * slopes, rtol=1e-12)
+    np.testing.assert_allclose(r[0, :, 2:], V * slopes, rtol=1e-12, atol=1e-12 * scale)   # Horner vs direct sum
 
 
 def test_rails_at_matches_rails_at_times_and_shapes():
@@ -180,3 +180,66 @@ def test_german_spectra_by_integer_code():
     assert np.array_equal(tr.track_psd(w, 8, "lateral"), tr.german_psd(w, "german_high", "lateral"))
     with pytest.raises(ParameterError, match="7 = German low"):
         tr.TrackIrregularity(9, seed=1, V=1.0, wheelset_x=[0.0])
+
+
+# ---- start from rest: the fade-in taper ---------------------------------------------------
+def test_rails_start_from_rest_and_join_the_untapered_track():
+    """Position, rate and acceleration are exactly 0 at t = 0 under every wheelset; from the
+    end of the taper on the rails are the untapered realisation, bit for bit."""
+    V = 25.0
+    track = tr.TrackIrregularity(5, 1, V, METRO_X)
+    assert track.fade_in == tr.FADE_IN_M and track.fade_end_s() == pytest.approx(tr.FADE_IN_M / V)
+    raw = track.rails_at_times([0.0], fade=False)[0]
+    assert np.abs(raw[:, 1]).max() > 0.02                  # the realisation starts 2.7 cm high
+    assert not track.rails_with_accelerations_at(0.0).any()
+    assert not tr.RailStream(track).values().any()
+    after = np.linspace(track.fade_end_s(), 5.0, 200)
+    np.testing.assert_array_equal(track.rails_at_times(after), track.rails_at_times(after, fade=False))
+    untapered = tr.TrackIrregularity(5, 1, V, METRO_X, fade_in=0.0)
+    np.testing.assert_array_equal(untapered.rails_at_times([0.0])[0], raw)
+
+
+def test_fade_rates_and_accelerations_are_time_derivatives():
+    """Inside the taper, rate and acceleration are the derivatives of the tapered position
+    (central differences, an independent route to the product rule)."""
+    V, h = 12.0, 1e-5
+    track = tr.TrackIrregularity(2, 4, V, METRO_X)
+    t = np.linspace(0.01, track.fade_end_s() - 0.01, 40)
+    full = np.array([track.rails_with_accelerations_at(x) for x in t])
+    plus = np.array([track.rails_with_accelerations_at(x + h) for x in t])
+    minus = np.array([track.rails_with_accelerations_at(x - h) for x in t])
+    for value, deriv in ((slice(0, 2), slice(2, 4)), (slice(2, 4), slice(4, 6))):
+        fd = (plus[..., value] - minus[..., value]) / (2 * h)
+        np.testing.assert_allclose(full[..., deriv], fd, rtol=0, atol=1e-5 * np.abs(full[..., deriv]).max())
+
+
+def test_rail_stream_follows_the_taper():
+    """The track FMU's phasor stream gives the generator's tapered rails step by step."""
+    track = tr.TrackIrregularity(5, 1, 25.0, METRO_X)
+    stream, h = tr.RailStream(track), 1e-3
+    for _ in range(600):                                  # 0.6 s: through the taper and beyond
+        ref = track.rails_with_accelerations_at(stream.t)
+        np.testing.assert_allclose(stream.values(), ref, rtol=0, atol=1e-9 * (1 + np.abs(ref).max()))
+        stream.advance(stream.t, h)
+
+
+@pytest.mark.parametrize("direction", ["vertical", "lateral"])
+def test_psd_under_a_wheelset_unchanged_by_the_fade(direction):
+    """16 km run by one wheelset from t = 0, taper included: every octave within 20 %."""
+    V = 20.0
+    track = tr.TrackIrregularity(5, 1, V, [0.0])
+    col = 1 if direction == "vertical" else 0
+    u = track.rails_at_times(np.arange(N_SAMPLES) * DX / V)[:, 0, col]
+    assert u[0] == 0.0
+    f, P = welch(u, fs=1 / DX, nperseg=NPERSEG)
+    w, df = 2 * np.pi * f, f[1] - f[0]
+    for lo, hi in octave_bands():
+        est = P[(w >= lo) & (w < hi)].sum() * df
+        assert est / target(lo, hi, 5, direction) == pytest.approx(1.0, abs=0.2), (lo, hi)
+
+
+@pytest.mark.parametrize("fade_in", [-1.0, float("nan"), 2e4])
+def test_bad_fade_in_raises(fade_in):
+    with pytest.raises(ParameterError) as err:
+        tr.TrackIrregularity(5, 1, 20.0, [0.0], fade_in=fade_in)
+    assert err.value.key == "fade_in"
