@@ -73,12 +73,16 @@ def _print_stability(rep: dict) -> None:
     print(f"  least damped modes at {rep['least_damped_modes_at_kmh']:.1f} km/h (damping ratio -Re/|s|):")
     for m in rep["least_damped_modes"]:
         print(f"    {m['name']:<20s} {m['frequency_hz']:8.3f} Hz  {m['damping_ratio']:+.4f}")
+    for r in rep.get("routh_hurwitz", []):
+        print(f"  Routh-Hurwitz at {r['speed_kmh']:g} km/h: {r['rhp_roots_routh']} right-half-plane roots "
+              f"(eigenvalues: {r['rhp_roots_eigenvalues']}; degree {r['degree']})")
 
 
 def cmd_stability(args) -> int:
     from cosim.studies.report import stability_report, root_locus_rows
     pset = _load(args)
-    rep = stability_report(pset, args.vmin, args.vmax)
+    rep = stability_report(pset, args.vmin, args.vmax,
+                           routh_speeds_kmh=_parse_speeds(args.routh, "--routh") if args.routh else None)
     if args.plot:
         from cosim.studies.plots import root_locus
         root_locus(root_locus_rows(pset), args.plot, f"{pset.vehicle}: root locus", critical_kmh=rep["critical_speed_kmh"])
@@ -139,7 +143,8 @@ def cmd_paper(args) -> int:
     from cosim.studies.seed000 import reproduce
     bar = _progress(1, "seed 000 figures")
     try:
-        res = reproduce(Path(args.out), n_values=args.n, workers=args.workers, progress=bar, scheduler=args.scheduler)
+        res = reproduce(Path(args.out), n_values=args.n, workers=args.workers, progress=bar, scheduler=args.scheduler,
+                        kinematics=args.kinematics)
     finally:
         bar.close()
     if args.json:
@@ -147,6 +152,8 @@ def cmd_paper(args) -> int:
     else:
         print(res["table_ii_markdown"])
         print()
+        print(f"claims of Figs. 3-8 that agree ({res['kinematics']} kinematics): {res['claims_agreeing']} of "
+              f"{len(res['claims'])}")
         print(f"figures, tables and claims written to {args.out}")
     return 0
 
@@ -225,7 +232,7 @@ def cmd_cosim_critical(args) -> int:
     return 0
 
 
-def _parse_speeds(text: str) -> list[float]:
+def _parse_speeds(text: str, option: str = "--speeds") -> list[float]:
     out = []
     for item in text.split(","):
         try:
@@ -233,7 +240,7 @@ def _parse_speeds(text: str) -> list[float]:
         except ValueError:
             v = None
         if v is None or not 0 < v <= 1000:
-            raise _params.ParameterError("--speeds", "speeds", item, "comma-separated speeds, 0 < v <= 1000 km/h")
+            raise _params.ParameterError(option, "speeds", item, "comma-separated speeds, 0 < v <= 1000 km/h")
         out.append(v)
     return out
 
@@ -412,6 +419,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", metavar="FILE", help="write a root-locus PNG")
     p.add_argument("--vmin", type=float, help="lowest speed searched, km/h")
     p.add_argument("--vmax", type=float, help="highest speed searched, km/h")
+    p.add_argument("--routh", metavar="KMH,...", help="also count right-half-plane roots by Routh-Hurwitz at "
+                                                      "these speeds (next to the eigenvalue count)")
     p.set_defaults(func=cmd_stability)
 
     p = sub.add_parser("sweep", help="critical speed over the values of one parameter")
@@ -434,7 +443,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("cosim-critical", help="linear critical speed from co-simulated decay runs alone (no eigenvalues)")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
     p.add_argument("--vmin", type=float, default=10.0, help="lowest speed searched, km/h (default 10)")
-    p.add_argument("--vmax", type=float, default=400.0, help="highest speed searched, km/h (default 400)")
+    p.add_argument("--vmax", type=float, default=600.0, help="highest speed searched, km/h (default 600)")
     p.add_argument("--tol", type=float, default=0.02, help="relative accuracy of the critical speed (default 0.02)")
     p.add_argument("--grid", type=int, help="bracketing speeds (default: geometric, ratio <= 1.5)")
     p.add_argument("--offset", type=float, default=0.002, help="initial lateral offset of wheelset 1, m (default 0.002)")
@@ -447,7 +456,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("paper-figures", help="seed 000 Figs. 3-8, Table II and the claims table")
     p.add_argument("--out", default="out/seed000")
-    p.add_argument("--n", type=int, default=20, help="values per swept parameter")
+    p.add_argument("--n", type=int, default=20, help="values per swept parameter (default 20)")
+    p.add_argument("--kinematics", choices=["consistent", "seed-printed"], default="consistent",
+                   help="power-bogie kinematics: rigid-body-consistent (default) or the seed's printed equations")
     p.add_argument("--json", action="store_true")
     _dask_opts(p)
     p.set_defaults(func=cmd_paper)
@@ -476,8 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("nonlinear-critical", help="nonlinear critical speed and bifurcation diagram by co-simulation")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
     p.add_argument("--contact", default="flange", help="flange (default), saturated or a path to a contact FMU")
-    p.add_argument("--vmin", type=float, default=100.0, help="lowest speed, km/h (default 100)")
-    p.add_argument("--vmax", type=float, default=350.0, help="highest speed, km/h (default 350)")
+    p.add_argument("--vmin", type=float, help="lowest speed, km/h (default 0.5 x the linear critical speed)")
+    p.add_argument("--vmax", type=float, help="highest speed, km/h (default 1.1 x the linear critical speed)")
     p.add_argument("--grid", type=int, default=8, help="speeds of the bracketing grid (default 8)")
     p.add_argument("--tol", type=float, default=2.0, help="final bracket width, km/h (default 2)")
     p.add_argument("--offset", type=float, help="large initial offset of wheelset 1, m (default flange clearance + 1 mm)")

@@ -126,6 +126,20 @@ def _linear_critical(ssp_desc):
     return critical_speed(build_model(bound_parameters(ssp_desc, vehicle)), 5.0, 1000.0)
 
 
+#: default search range as fractions of the linear critical speed (a subcritical limit cycle
+#: of creep saturation sat at 0.86 x linear for the power bogie of the first round)
+AUTO_RANGE = (0.5, 1.1)
+
+
+def auto_range(linear_kmh: float | None) -> tuple[float, float]:
+    """Default speed range, km/h: 0.5 .. 1.1 x the linear critical speed (rounded to 5 km/h),
+    or 50 .. 1000 km/h when the linear model is stable over its whole search."""
+    if linear_kmh is None:
+        return 50.0, 1000.0
+    lo, hi = (5.0 * round(f * linear_kmh / 5.0) for f in AUTO_RANGE)
+    return max(5.0, lo), min(1000.0, hi)
+
+
 def auto_window(frequency_hz: float | None) -> float:
     """Amplitude window, s: three periods of the critical mode, at least 1 s."""
     return max(1.0, 3.0 / frequency_hz) if frequency_hz else 1.0
@@ -149,7 +163,7 @@ def _validate(ssp, contact, v_lo, v_hi, n_grid, tol_kmh, large, small, stop, win
             raise ConfigurationError(f"{opt} {value!r} is invalid; allowed: {allowed}")
 
 
-def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float = 100.0, v_hi: float = 350.0, *,
+def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float | None = None, v_hi: float | None = None, *,
                              n_grid: int = 8, tol_kmh: float = 2.0, offset: float | None = None,
                              small_offset: float | None = 5e-4, stop: float | None = None, step: float = 1e-3,
                              window_s: float | None = None, signal: str = "wheelset1.y", max_rounds: int = 8,
@@ -163,8 +177,9 @@ def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float = 100.0, 
         The vehicle system (e.g. ``dist/PowerBogie.ssp``); a track component is removed.
     contact : {"flange", "saturated"} or path
         The contact law put in place of every ``contact<k>`` instance.
-    v_lo, v_hi : float
-        Speed range searched, km/h.
+    v_lo, v_hi : float, optional
+        Speed range searched, km/h (default :func:`auto_range`: 0.5 .. 1.1 x the linear
+        critical speed of the SSP's parameters, e.g. 185-405 km/h for the metro).
     n_grid : int
         Speeds of the first (bracketing) grid.
     tol_kmh : float
@@ -180,14 +195,19 @@ def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float = 100.0, 
         repeated twice as long up to this.
     """
     offset = offset if offset is not None else _flange_clearance() + 1e-3
-    _validate(ssp, contact, v_lo, v_hi, n_grid, tol_kmh, offset, small_offset, stop, window_s)
-    from cosim.runner import contact_fmu
-    law_fmu = str(contact_fmu(ssp, contact))     # pinned before the SSP is copied without its track
+    if not Path(ssp).exists():
+        raise ConfigurationError(f"{ssp}: system file does not exist (build it with `python build_fmus.py`)")
     from cosim.master.ssp import read_ssp
-    from cosim.studies.cosim_critical import track_free_copy
     desc = read_ssp(ssp)
     cs = _linear_critical(desc)
     linear = cs.speed_kmh
+    auto_lo, auto_hi = auto_range(linear)
+    v_lo = auto_lo if v_lo is None else v_lo
+    v_hi = max(auto_hi, v_lo + 10.0) if v_hi is None else v_hi
+    _validate(ssp, contact, v_lo, v_hi, n_grid, tol_kmh, offset, small_offset, stop, window_s)
+    from cosim.runner import contact_fmu
+    law_fmu = str(contact_fmu(ssp, contact))     # pinned before the SSP is copied without its track
+    from cosim.studies.cosim_critical import track_free_copy
     window_s = window_s or auto_window(cs.frequency_hz)
     stop = stop or float(math.ceil(max(6.0, 2 * window_s + 2.0)))    # whole seconds: a multiple of the step
     max_stop = max_stop or 4 * stop

@@ -9,7 +9,26 @@ from cosim.reference.stability import critical_speed, modes, stability_map, unst
 from cosim.studies.sweeps import SEARCH_KMH
 
 
-def stability_report(pset: ParameterSet, v_min_kmh=None, v_max_kmh=None, n_modes: int = 6) -> dict:
+def routh_check(model, speeds_kmh) -> list[dict]:
+    """Right-half-plane roots by Routh-Hurwitz next to the eigenvalue count, per speed (km/h).
+
+    The characteristic polynomial comes from LU determinants on circles and the Routh array
+    runs in 60-digit arithmetic (:mod:`cosim.reference.routh`): two routes to one verdict.
+    """
+    from cosim.reference.routh import hurwitz_stable
+    from cosim.reference.stability import eigenvalues
+    rows = []
+    for v in speeds_kmh:
+        A, E = model.pencil(v * KMH)
+        _, poly, n_rhp = hurwitz_stable(A, E)
+        n_eig = int(np.sum(eigenvalues(model, v * KMH).real > 0))
+        rows.append({"speed_kmh": float(v), "degree": poly.degree, "rhp_roots_routh": n_rhp,
+                     "rhp_roots_eigenvalues": n_eig, "agree": n_rhp == n_eig})
+    return rows
+
+
+def stability_report(pset: ParameterSet, v_min_kmh=None, v_max_kmh=None, n_modes: int = 6,
+                     routh_speeds_kmh=None) -> dict:
     """Critical speed, critical mode and the least damped modes of one parameter set.
 
     Keys (kept stable for scripts): ``vehicle``, ``critical_speed_kmh``,
@@ -17,14 +36,16 @@ def stability_report(pset: ParameterSet, v_min_kmh=None, v_max_kmh=None, n_modes
     ``parameters``; plus ``damping_convention``, ``unstable_below_min``, ``search_kmh``,
     ``least_damped_modes`` (at the critical speed, or at the top of the search range),
     ``unstable_ranges_kmh`` (every unstable interval in the search range, from a scan in
-    steps of about 1/100 of the range).
+    steps of about 1/100 of the range); with ``routh_speeds_kmh``, ``routh_hurwitz``
+    (:func:`routh_check` at those speeds).
     """
     lo, hi = SEARCH_KMH[pset.vehicle]
     lo, hi = v_min_kmh or lo, v_max_kmh or hi
     model = build_model(pset)
     cs = critical_speed(model, lo, hi)
     at = cs.speed_kmh if cs.speed_kmh is not None else hi
-    return {
+    extra = {} if not routh_speeds_kmh else {"routh_hurwitz": routh_check(model, routh_speeds_kmh)}
+    return {**extra,
         "vehicle": pset.vehicle,
         "critical_speed_kmh": cs.speed_kmh,
         "hunting_frequency_hz": cs.frequency_hz,

@@ -80,16 +80,63 @@ def _describe(t: dict) -> str:
             f"spread {100 * t['rel_change']:.1f} %), {shape}")
 
 
-def table_ii(workers=None, progress=None) -> list[dict]:
+def table_ii(workers=None, progress=None, kinematics: str = "consistent") -> list[dict]:
     """Critical speed for Table II's K_my values: paper model, SIMPACK, ours, deviations."""
     ks = [row[0] for row in TABLE_II]
-    ours = sweep("power-bogie", "K_my", ks, workers=workers, progress=progress)["critical_speed_kmh"]
+    ours = sweep("power-bogie", "K_my", ks, workers=workers, progress=progress,
+                 kinematics=kinematics)["critical_speed_kmh"]
     out = []
     for (k, paper, simpack), v in zip(TABLE_II, ours):
         out.append({"K_my": k, "paper_kmh": paper, "simpack_kmh": simpack, "ours_kmh": v,
                     "dev_vs_paper_pct": None if v is None else 100 * (v - paper) / paper,
                     "dev_vs_simpack_pct": None if v is None else 100 * (v - simpack) / simpack})
     return out
+
+
+#: speed at which Table II's modes are compared, km/h (between the two branches' critical speeds)
+MODES_AT_KMH = 400.0
+
+
+def _lateral_pair(model, V: float):
+    """The two least damped modes between 3 and 12 Hz: (motor-lateral branch, hunting branch),
+    the lower frequency first (the anti-phase motor mode, damping about 0.15, comes third)."""
+    from cosim.reference.stability import modes
+    low = [m for m in modes(model, V) if 3.0 < m.frequency_hz < 12.0]
+    pair = sorted(low, key=lambda m: m.damping_ratio)[:2]
+    return sorted(pair, key=lambda m: m.frequency_hz)
+
+
+def table_ii_modes(speed_kmh: float = MODES_AT_KMH, kinematics: str = "consistent") -> dict:
+    """Why Table II has its shape: the two lateral branches at one speed for each K_my.
+
+    Returns ``speed_kmh`` and ``rows``: per K_my the frequency (Hz), damping ratio
+    (-Re/|s|) and the motor's share of the modal kinetic energy of the motor-lateral branch
+    (``motor_*``) and of the hunting branch (``hunting_*``), and ``motor_alone_hz``, the
+    motor's lateral frequency on its suspension and coupling with everything else held,
+    ``sqrt((2 K_my + K_p) / M_m) / 2 pi``.
+    """
+    import math
+    from cosim import params as _params
+    from cosim.studies.sweeps import model_for
+    rows = []
+    for k, _, _ in TABLE_II:
+        pset = _params.load("power-bogie", overrides={"K_my": k})
+        motor, hunting = _lateral_pair(model_for(pset, kinematics), speed_kmh / 3.6)
+        rows.append({"K_my": k, "motor_alone_hz": math.sqrt((2 * k + pset["K_p"]) / pset["M_m"]) / (2 * math.pi),
+                     **{f"{name}_{key}": val for name, m in (("motor", motor), ("hunting", hunting))
+                        for key, val in (("hz", m.frequency_hz), ("damping", m.damping_ratio),
+                                         ("motor_share", m.participation.get("motor.y", 0.0)))}})
+    return {"speed_kmh": speed_kmh, "kinematics": kinematics, "rows": rows}
+
+
+def table_ii_modes_markdown(res) -> str:
+    lines = [f"| K_my (N/m) | motor alone (Hz) | motor-lateral branch at {res['speed_kmh']:g} km/h: Hz, damping, "
+             "motor share | hunting branch: Hz, damping, motor share |", "|---|---|---|---|"]
+    for r in res["rows"]:
+        lines.append(f"| {r['K_my']:g} | {r['motor_alone_hz']:.2f} | {r['motor_hz']:.2f}, {r['motor_damping']:+.4f}, "
+                     f"{r['motor_motor_share']:.2f} | {r['hunting_hz']:.2f}, {r['hunting_damping']:+.4f}, "
+                     f"{r['hunting_motor_share']:.2f} |")
+    return "\n".join(lines)
 
 
 def table_ii_markdown(rows) -> str:
@@ -121,48 +168,58 @@ def claims_markdown(rows) -> str:
     return "\n".join(lines)
 
 
-def run_sweeps(n_values: int = 20, workers=None, progress=None) -> dict:
+def run_sweeps(n_values: int = 20, workers=None, progress=None, kinematics: str = "consistent") -> dict:
     """The 12 sweeps of Figs. 3-8, ``n_values`` log-spaced values each."""
     out = {}
     for param, (lo, hi) in SEED000_SWEEPS.items():
-        out[param] = sweep("power-bogie", param, np.geomspace(lo, hi, n_values).tolist(), workers=workers)
+        out[param] = sweep("power-bogie", param, np.geomspace(lo, hi, n_values).tolist(), workers=workers,
+                           kinematics=kinematics)
         if progress:
             progress.update(1)
     return out
 
 
-def reproduce(out_dir: Path, n_values: int = 20, workers=None, progress=None, scheduler=None) -> dict:
+def reproduce(out_dir: Path, n_values: int = 20, workers=None, progress=None, scheduler=None,
+              kinematics: str = "consistent") -> dict:
     """Write Table II, Figs. 3-8 and the claims table into ``out_dir``; return them.
 
     All 13 batches of cases (Table II and 12 sweeps) share one Dask cluster (``scheduler``,
-    ``workers`` as :func:`cosim.studies.engine.run_cases`).
+    ``workers`` as :func:`cosim.studies.engine.run_cases`). ``kinematics``: the power-bogie
+    model's rigid-body-consistent kinematics (default) or the seed's printed ones
+    (:data:`cosim.studies.sweeps.KINEMATICS`).
     """
     from cosim.studies.engine import session
+    from cosim.studies.sweeps import model_for
+    from cosim import params as _params
 
+    model_for(_params.load("power-bogie"), kinematics)       # a bad name fails before any work
     with session(scheduler, workers):
-        return _reproduce(Path(out_dir), n_values, workers, progress)
+        return _reproduce(Path(out_dir), n_values, workers, progress, kinematics)
 
 
-def _reproduce(out_dir: Path, n_values: int, workers, progress) -> dict:
+def _reproduce(out_dir: Path, n_values: int, workers, progress, kinematics: str = "consistent") -> dict:
     from cosim.studies.plots import sweep_grid, two_panel
 
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     if progress is not None:
         progress.reset(total=len(SEED000_SWEEPS) + 1)
-    rows = table_ii(workers)
+    rows = table_ii(workers, kinematics=kinematics)
     if progress:
         progress.update(1)
-    sweeps = run_sweeps(n_values, workers, progress)
+    sweeps = run_sweeps(n_values, workers, progress, kinematics)
     cl = claims(sweeps)
     figs = {}
     for fig, (pa, pb) in FIGURES.items():
         figs[fig] = str(two_panel(sweeps[pa], sweeps[pb], out_dir / f"fig{fig}.png", f"Seed 000 Fig. {fig} (our model)"))
     sweep_grid(list(sweeps.values()), out_dir / "sweeps.png", "Power bogie: linear critical speed, 12 parameters")
     md_t2, md_cl = table_ii_markdown(rows), claims_markdown(cl)
-    (out_dir / "table_ii.md").write_text(md_t2 + "\n")
+    t2_modes = table_ii_modes(kinematics=kinematics)
+    (out_dir / "table_ii.md").write_text(md_t2 + "\n\n" + table_ii_modes_markdown(t2_modes) + "\n")
     (out_dir / "claims.md").write_text(md_cl + "\n")
-    result = {"table_ii": rows, "table_ii_markdown": md_t2, "claims": cl, "claims_markdown": md_cl,
-              "sweeps": sweeps, "figures": figs}
+    result = {"kinematics": kinematics, "table_ii": rows, "table_ii_markdown": md_t2, "table_ii_modes": t2_modes,
+              "claims": cl,
+              "claims_markdown": md_cl, "claims_agreeing": sum(r["agree"] for r in cl), "sweeps": sweeps,
+              "figures": figs}
     (out_dir / "seed000.json").write_text(json.dumps(result, indent=2, default=float))
     return result

@@ -27,6 +27,18 @@ SEED000_SWEEPS = {
 
 #: search range used by every sweep, km/h
 SEARCH_KMH = {"metro": (5.0, 600.0), "power-bogie": (50.0, 1000.0)}
+#: kinematic variants of the power-bogie model (PowerBogieModel's ``seed_literal``)
+KINEMATICS = {"consistent": False, "seed-printed": True}
+
+
+def model_for(pset, kinematics: str = "consistent"):
+    """The linear model of a parameter set; the power bogie with the chosen kinematics."""
+    if kinematics not in KINEMATICS:
+        raise ConfigurationError(f"--kinematics {kinematics!r} is invalid; allowed: {', '.join(KINEMATICS)}")
+    if pset.vehicle == "power-bogie" and KINEMATICS[kinematics]:
+        from cosim.reference.power_bogie import PowerBogieModel
+        return PowerBogieModel(pset, seed_literal=True)
+    return build_model(pset)
 
 
 @dataclass(frozen=True)
@@ -35,6 +47,7 @@ class Case:
 
     vehicle: str
     overrides: dict
+    kinematics: str = "consistent"
 
     def label(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.overrides.items()) or "parameter set"
@@ -42,7 +55,7 @@ class Case:
     def run(self) -> dict:
         pset = _params.load(self.vehicle, overrides=self.overrides)
         lo, hi = SEARCH_KMH[self.vehicle]
-        cs = critical_speed(build_model(pset), lo, hi)
+        cs = critical_speed(model_for(pset, self.kinematics), lo, hi)
         return {"critical_speed_kmh": cs.speed_kmh,
                 "hunting_frequency_hz": cs.frequency_hz,
                 "critical_mode": None if cs.mode is None else cs.mode.name}
@@ -66,7 +79,8 @@ def _values(report) -> list[dict]:
     return [o.value if o.ok else _EMPTY for o in report.outcomes]
 
 
-def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progress=None, scheduler=None) -> dict:
+def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progress=None, scheduler=None,
+          kinematics: str = "consistent") -> dict:
     """Critical speed for each value of one parameter.
 
     Parameters
@@ -78,17 +92,20 @@ def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progre
         Values in the parameter's SI unit; each is validated before any case runs.
     overrides : dict, optional
         Other parameters to change for every case.
+    kinematics : {"consistent", "seed-printed"}, optional
+        Power bogie: rigid-body-consistent kinematics (default) or the seed's printed ones.
 
     Returns
     -------
     dict
         ``param``, ``values``, ``critical_speed_kmh`` (list, same order), ``modes``.
     """
+    model_for(_params.load(vehicle), kinematics) if kinematics != "consistent" else None   # bad name: error first
     base = dict(overrides or {})
     pset = _params.load(vehicle, overrides=base)
     for v in values:  # validate every value first: bad input fails before any work
         pset.with_values({param: v}, origin=f"--values ({param})")
-    cases = [Case(vehicle, {**base, param: v}) for v in values]
+    cases = [Case(vehicle, {**base, param: v}, kinematics) for v in values]
     rep = run_cases(cases, workers, progress, scheduler)
     res = _values(rep)
     return {"param": param, "unit": pset.meta(param).unit, "values": [float(v) for v in values],
