@@ -530,7 +530,7 @@ def plot_time_histories(tables_by_speed, path, signals=FIG7_SIGNALS) -> Path:
 
 
 def plot_psds(psds_by_speed, path, weighting: str = "Wd",
-              quantity: str = "car body lateral acceleration") -> Path:
+              quantity: str = "car body lateral acceleration", title: str | None = None) -> Path:
     """Acceleration PSDs per speed (log-log), with a weighting's gain on a second axis.
 
     Parameters
@@ -544,6 +544,8 @@ def plot_psds(psds_by_speed, path, weighting: str = "Wd",
         Weighting drawn (dashed) on the right axis, see :func:`en12299_weighting`.
     quantity : str
         What the PSDs are of (axis label).
+    title : str, optional
+        Figure title (e.g. the speeds and the track class).
 
     Returns
     -------
@@ -568,6 +570,8 @@ def plot_psds(psds_by_speed, path, weighting: str = "Wd",
     ax.set_ylabel(f"PSD of {quantity} ((m/s^2)^2/Hz)", fontsize=8)
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8, loc="lower left")
+    if title:
+        ax.set_title(title, fontsize=9)
     fg = np.concatenate(f_all)
     if fg.size:
         fw = np.geomspace(max(fg.min(), 0.05), fg.max(), 300)

@@ -230,6 +230,11 @@ def _write(out: Path, cases, rep, result) -> dict:
         files["time_histories_png"] = str(comfort.plot_time_histories(tables, out / "ride_time_histories.png",
                                                                       FIG7_SIGNALS))
         psds = {c.speed_kmh: (np.asarray(v["psd"]["f"]), np.asarray(v["psd"]["lateral"])) for c, v in done}
-        files["psd_png"] = str(comfort.plot_psds(psds, out / "ride_psd.png"))
+        speeds = ", ".join(f"{v:g}" for v in sorted(psds))
+        track = f"FRA class {result['track_class']}" if result["track_class"] <= 6 else \
+            {7: "German low disturbance", 8: "German high disturbance"}[result["track_class"]]
+        title = (f"car body lateral acceleration at {speeds} km/h, {track} track (seed {result['seed']}), "
+                 f"{result['engine']}")
+        files["psd_png"] = str(comfort.plot_psds(psds, out / "ride_psd.png", title=title))
     (out / "ride.json").write_text(json.dumps({**result, **files}, indent=2, default=float))
     return files

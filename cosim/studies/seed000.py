@@ -218,7 +218,7 @@ def _reproduce(out_dir: Path, n_values: int, workers, progress, kinematics: str 
     (out_dir / "table_ii.md").write_text(md_t2 + "\n\n" + table_ii_modes_markdown(t2_modes) + "\n")
     (out_dir / "claims.md").write_text(md_cl + "\n")
     result = {"kinematics": kinematics, "table_ii": rows, "table_ii_markdown": md_t2, "table_ii_modes": t2_modes,
-              "claims": cl,
+              "table_ii_modes_markdown": table_ii_modes_markdown(t2_modes), "claims": cl,
               "claims_markdown": md_cl, "claims_agreeing": sum(r["agree"] for r in cl), "sweeps": sweeps,
               "figures": figs}
     (out_dir / "seed000.json").write_text(json.dumps(result, indent=2, default=float))
