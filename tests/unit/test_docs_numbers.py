@@ -2,7 +2,7 @@
 
 Every measured number in those documents sits in a fenced ``check`` block that names the
 command producing it, one ``key = value`` line per number (``key`` a path into the
-command's ``--json`` output: ``a.b[0].c``)::
+command's ``--json`` output: ``a.b[0].c``, ``a["key.with.dots"]``)::
 
     ```check
     $ rail-cosim stability --vehicle metro --json
@@ -66,8 +66,12 @@ def _blocks():
 
 
 def lookup(obj, path: str):
-    for part in re.findall(r"[^.\[\]]+|\[\d+\]", path):
-        obj = obj[int(part[1:-1])] if part.startswith("[") else obj[part]
+    """``a.b[0]["c.d"]``: keys, list indices, quoted keys (for keys holding dots)."""
+    for part in re.findall(r'\["[^"]+"\]|\[\d+\]|[^.\[\]]+', path):
+        if part.startswith('["'):
+            obj = obj[part[2:-2]]
+        else:
+            obj = obj[int(part[1:-1])] if part.startswith("[") else obj[part]
     return obj
 
 
