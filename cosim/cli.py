@@ -306,6 +306,11 @@ def cmd_doe(args) -> int:
             for key, label in res["responses"].items():
                 print(f"{v} km/h main effects on {label}: "
                       + ", ".join(f"{n} {e['effect']:+.4g} ({100 * e['relative']:+.0f} %)" for n, e in eff[key].items()))
+        for r in res["signs"]:
+            print(f"{r['speed_kmh']:g} km/h {r['factor']}: acceleration effect {'>' if r['acc_effect'] > 0 else '<='} 0 "
+                  f"({'as' if r['acc_as_seed'] else 'not as'} seed 001), stroke effect "
+                  f"{'<' if r['stroke_effect'] < 0 else '>='} 0 ({'as' if r['stroke_as_seed'] else 'not as'} seed 001); "
+                  f"linearly unstable tests: {', '.join(map(str, r['unstable_tests'])) or 'none'}")
         print(f"written to {args.out}")
     return _report_failures(res)
 

@@ -164,8 +164,34 @@ def _analyse(names, lv, signs, speeds, cases, rep) -> dict:
     result = {"factors": names, "levels": {n: list(lv[n]) for n in names}, "speeds_kmh": speeds,
               "responses": RESPONSES, "tests": tests, "main_effects": effects, "failures": rep.failures}
     result["claims"] = claims(result)
+    result["signs"] = signs_by_factor(result)
     result["table3_markdown"] = table3_markdown(result)
     return result
+
+
+#: the seed's signs: acceleration effect > 0, stroke effect < 0 for every factor
+SEED_SIGNS = {"std_acc_lateral": 1, "std_stroke_lateral": -1}
+
+
+def signs_by_factor(result: dict) -> list[dict]:
+    """Seed 001's signs checked per factor and speed, with which tests are linearly unstable.
+
+    One row per (speed, factor): ``acc_effect`` (m/s^2) and ``stroke_effect`` (m), whether
+    each has the seed's sign (``acc_as_seed``: > 0, ``stroke_as_seed``: < 0), and per speed
+    ``unstable_tests`` (test numbers whose linear model is unstable there).
+    """
+    rows = []
+    for v, eff in result["main_effects"].items():
+        if eff is None:
+            continue
+        unstable = [t["test"] for t in result["tests"] if not (t["metrics"][v] or {}).get("linearly_stable", True)]
+        for n in result["factors"]:
+            acc, stroke = eff["std_acc_lateral"][n]["effect"], eff["std_stroke_lateral"][n]["effect"]
+            rows.append({"speed_kmh": float(v), "factor": n, "acc_effect": acc, "stroke_effect": stroke,
+                         "acc_as_seed": acc * SEED_SIGNS["std_acc_lateral"] > 0,
+                         "stroke_as_seed": stroke * SEED_SIGNS["std_stroke_lateral"] > 0,
+                         "unstable_tests": unstable})
+    return rows
 
 
 def claims(result: dict) -> list[dict]:
@@ -229,6 +255,11 @@ def _write(out: Path, result: dict) -> dict:
                    "|---|---|---|---|---|"]
     claim_lines += [f"| {c['speed_kmh']:g} | {c['claim']} | {'yes' if c['ours'] else 'no'} | {c['seed_table3']} | "
                     f"{'yes' if c['all_tests_linearly_stable'] else 'no'} |" for c in result["claims"]]
+    claim_lines += ["", "| speed km/h | factor | effect on std(y_c_ddot) (seed: > 0) | effect on std(y_c) (seed: < 0) "
+                        "| linearly unstable tests |", "|---|---|---|---|---|"]
+    claim_lines += [f"| {r['speed_kmh']:g} | {r['factor']} | {r['acc_effect']:+.4g} ({'as seed' if r['acc_as_seed'] else 'not'}) "
+                    f"| {r['stroke_effect']:+.3g} ({'as seed' if r['stroke_as_seed'] else 'not'}) | "
+                    f"{', '.join(map(str, r['unstable_tests'])) or 'none'} |" for r in result["signs"]]
     (out / "claims.md").write_text("\n".join(claim_lines) + "\n")
     files = {"table3_md": str(out / "table3.md"), "claims_md": str(out / "claims.md")}
     from cosim.studies.plots import doe_effects

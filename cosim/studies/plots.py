@@ -202,7 +202,9 @@ def doe_effects(result: dict, seed: dict, path) -> Path:
         ax.axhline(0, color="k", lw=0.8)
         ax.set_ylabel(f"main effect on {label}")
         ax.grid(alpha=0.3, axis="y")
-    axes[0].legend(fontsize=8)
+    lo, hi = axes[0].get_ylim()
+    axes[0].set_ylim(lo, hi + 0.45 * (hi - lo))          # room for the legend above the bars
+    axes[0].legend(fontsize=7, loc="upper left", framealpha=0.9)
     fig.suptitle("Design of experiments: main effects (mean at + minus mean at -)"
                  + ("; hatched: some tests linearly unstable" if any(unstable.values()) else ""))
     return _save(fig, path)
