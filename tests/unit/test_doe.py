@@ -77,3 +77,12 @@ def test_doe_study_monolithic_writes_table3_and_checks_linearity(tmp_path):
         assert (tmp_path / f).stat().st_size > 100
     assert (tmp_path / "doe_effects.png").read_bytes()[:4] == b"\x89PNG"
     assert len(res["claims"]) == 2 and not res["failures"]
+    # the seed's signs per factor: the effects above, with the tests unstable at that speed
+    signs = {r["factor"]: r for r in res["signs"]}
+    assert set(signs) == {"K_sy", "K_cpy"} and signs["K_sy"]["acc_effect"] == eff["K_sy"]["effect"]
+    assert signs["K_sy"]["acc_as_seed"] == (eff["K_sy"]["effect"] > 0)
+    stroke = res["main_effects"]["90"]["std_stroke_lateral"]["K_cpy"]["effect"]
+    assert signs["K_cpy"]["stroke_as_seed"] == (stroke < 0)
+    assert signs["K_sy"]["unstable_tests"] == [t["test"] for t in res["tests"]
+                                               if not t["metrics"]["90"]["linearly_stable"]]
+    assert "linearly unstable tests" in (tmp_path / "claims.md").read_text()
