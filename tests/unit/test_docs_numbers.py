@@ -14,7 +14,7 @@ command's ``--json`` output: ``a.b[0].c``, ``a["key.with.dots"]``)::
 A value is compared to the precision it is written with (367.5 means 367.45..367.55;
 lists element by element; strings, booleans and null exactly); ``(table below)`` means the
 markdown table that follows the block must be the JSON string itself. The cheap commands
-(linear stability, sweeps, seed 000's figures: :data:`CHEAP`) are re-run and every value
+(linear stability, sweeps, seed 000's figures, the summary: :data:`CHEAP`) are re-run and every value
 compared. Co-simulation commands take minutes; their blocks are checked for form only: the
 command must parse with today's command line and the block must hold a value.
 """
@@ -34,7 +34,7 @@ from cosim import cli
 ROOT = Path(__file__).resolve().parents[2]
 DOCS = [ROOT / "docs" / "results.md", ROOT / "README.md"]
 #: commands re-run by this test (prefixes of the command line after ``rail-cosim``)
-CHEAP = ("stability ", "sweep ", "paper-figures")
+CHEAP = ("stability ", "sweep ", "paper-figures", "summary")
 #: options added so that re-runs stay in this process and write into a temporary folder
 EXTRA = {"sweep": ["--scheduler", "serial"], "paper-figures": ["--scheduler", "serial"]}
 BLOCK = re.compile(r"```check\n(.*?)```\n", re.S)
@@ -106,7 +106,7 @@ def run_json(command: str, tmp_path_factory) -> dict:
     if command not in _CACHE:
         argv = shlex.split(command)[1:]
         argv += EXTRA.get(argv[0], [])
-        if argv[0] == "paper-figures":
+        if argv[0] in ("paper-figures", "summary"):
             argv += ["--out", str(tmp_path_factory.mktemp("paper"))]
         buf = io.StringIO()
         with contextlib.redirect_stdout(buf):
