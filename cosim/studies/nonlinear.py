@@ -195,8 +195,9 @@ def nonlinear_critical_speed(ssp, contact: str = "flange", v_lo: float | None = 
         repeated twice as long up to this.
     """
     offset = offset if offset is not None else _flange_clearance() + 1e-3
-    if not Path(ssp).exists():
-        raise ConfigurationError(f"{ssp}: system file does not exist (build it with `python build_fmus.py`)")
+    # bad input first; an open range end is checked once the linear critical speed gives it
+    _validate(ssp, contact, 5.0 if v_lo is None else v_lo, 1000.0 if v_hi is None else v_hi, n_grid, tol_kmh,
+              offset, small_offset, stop, window_s)
     from cosim.master.ssp import read_ssp
     desc = read_ssp(ssp)
     cs = _linear_critical(desc)

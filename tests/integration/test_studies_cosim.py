@@ -13,7 +13,7 @@ def test_ride_cosim_and_monolithic_agree_on_a_local_cluster(dist, tmp_path):
     """Linear Kalker contact: the co-simulation (FMUs in 2 Dask workers) and the monolithic
     model give the same ride metrics on the same track realisation, within 1 %."""
     ssp = dist / "MetroVehicle.ssp"
-    kw = dict(track_class=5, seed=7, stop=5.5, workers=2)
+    kw = dict(track_class=5, seed=7, stop=6.5, workers=2)   # 15 km/h: statistics from 2.4 s (10 m fade-in)
     with engine.session(workers=2):
         co = ride_study([15.0, 90.0], engine="cosim", ssp=ssp, out=tmp_path / "co", **kw)
         mono = ride_study([15.0, 90.0], engine="monolithic", ssp=ssp, **kw)

@@ -14,7 +14,7 @@ def run(capsys, *argv):
 
 
 def test_ride_monolithic_json_keys(capsys, tmp_path):
-    rc, out, _ = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,90", "--stop", "5",
+    rc, out, _ = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,90", "--stop", "6.5",
                      "--scheduler", "serial", "--out", str(tmp_path), "--json")
     assert rc == 0
     res = json.loads(out)
@@ -60,7 +60,7 @@ def test_a_failing_case_keeps_the_others(capsys, monkeypatch, tmp_path):
         return real(case)
 
     monkeypatch.setattr(ride, "ride_case", flaky)
-    rc, out, err = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,50,90", "--stop", "5",
+    rc, out, err = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,50,90", "--stop", "6.5",
                        "--scheduler", "serial", "--out", str(tmp_path), "--json")
     res = json.loads(out)
     assert rc == 1 and "case 1 (monolithic 50 km/h) failed on this process" in err and "fmi2DoStep" in err

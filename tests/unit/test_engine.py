@@ -21,7 +21,7 @@ def test_failing_case_keeps_the_others_and_names_itself():
 
 def test_local_cluster_gives_the_serial_results_in_case_order():
     """Deterministic cases: the same values however they were scheduled (2-worker LocalCluster)."""
-    cases = [RideCase(v, "monolithic", None, 5, seed, stop=4.5, settle_s=0.5)
+    cases = [RideCase(v, "monolithic", None, 5, seed, stop=5.5, settle_s=0.5)   # >= 4 s after the 10 m fade-in
              for v, seed in ((30.0, 1), (60.0, 2), (90.0, 1))]
     serial = engine.run_cases(ride_case, cases, scheduler="serial")
     calls = []
