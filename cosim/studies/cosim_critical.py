@@ -45,7 +45,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import AnalysisError, ConfigurationError
+from cosim.errors import AnalysisError, ConfigurationError, DivergenceError
 
 #: displacement coordinates of the lateral dynamics fitted by default
 LATERAL_COORDS = ("y", "phi", "psi")
@@ -347,7 +347,8 @@ def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_
         ``critical_speed_kmh`` (None if stable over the range; ``v_lo`` if already unstable
         there, flagged by ``unstable_below_min``), ``frequency_hz`` of the critical mode,
         ``growth_rates`` ({speed_kmh, sigma, frequency_hz, ...} per speed, by speed),
-        ``runs`` (every co-simulation, in order, with its length and wall time),
+        ``runs`` (every co-simulation, in order, with its length and wall time; a run that
+        outgrew the master's output bounds is kept with ``diverged`` and repeated half as long),
         ``bracket_kmh``, ``track_removed``, ``simulated_s``, ``wall_s`` and the options.
     """
     from cosim.runner import RunOptions, run, validate
@@ -402,7 +403,18 @@ def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_
                     raise AnalysisError(f"co-simulation budget of {max_runs} runs spent before the critical "
                                         f"speed converged (measured {sorted(rates)} km/h); raise max_runs or tol")
                 t0 = time.perf_counter()
-                table, _ = run(RunOptions(ssp=system, speed_kmh=float(v), stop=stop, **base))
+                try:
+                    table, _ = run(RunOptions(ssp=system, speed_kmh=float(v), stop=stop, **base))
+                except DivergenceError as exc:
+                    # far above the critical speed the free response outgrows the master's output
+                    # bounds before the run ends: the same mode is measured on a shorter run
+                    runs.append({"speed_kmh": float(v), "stop_s": stop, "wall_s": time.perf_counter() - t0,
+                                 "sigma": None, "frequency_hz": None, "diverged": str(exc)})
+                    shorter = _on_grid(max(min_run_s, stop / 2), step)
+                    if shorter >= stop:
+                        raise AnalysisError(f"the run at {v:g} km/h diverges even over {stop:g} s: {exc}") from exc
+                    stop = shorter
+                    continue
                 g = growth_rate(table, transient_s=transient_s, fs=fs, periods=periods)
                 wall = time.perf_counter() - t0
                 rec = {"speed_kmh": float(v), "stop_s": stop, "wall_s": wall, "sigma": g["sigma"],
