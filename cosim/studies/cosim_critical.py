@@ -397,7 +397,7 @@ def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_
             return length(win)
 
         def measure(v):
-            stop = planned_length(v)
+            stop, cap = planned_length(v), max_run_s     # cap: below the length that diverged here
             while True:
                 if len(runs) >= max_runs:
                     raise AnalysisError(f"co-simulation budget of {max_runs} runs spent before the critical "
@@ -413,7 +413,7 @@ def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_
                     shorter = _on_grid(max(min_run_s, stop / 2), step)
                     if shorter >= stop:
                         raise AnalysisError(f"the run at {v:g} km/h diverges even over {stop:g} s: {exc}") from exc
-                    stop = shorter
+                    stop = cap = shorter
                     continue
                 g = growth_rate(table, transient_s=transient_s, fs=fs, periods=periods)
                 wall = time.perf_counter() - t0
@@ -425,10 +425,10 @@ def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_
                     progress(rec)
                 win = window_for(g)
                 short = g["window_s"] < 0.9 * win
-                if (not short and g["consistent"]) or stop >= max_run_s:
+                if (not short and g["consistent"]) or stop >= cap:
                     break
                 # too short for the slowest mode, or the two realisations disagree: repeat longer
-                stop = min(max_run_s, max(length(win), 2 * stop if not g["consistent"] else 0.0))
+                stop = min(cap, max(length(win), 2 * stop if not g["consistent"] else 0.0))
             rates[float(v)] = {"speed_kmh": float(v), "sigma": g["sigma"], "frequency_hz": g["frequency_hz"],
                                "damping_ratio": g["damping_ratio"], "periods": g["periods"],
                                "window_s": g["window_s"], "window_wanted_s": max(win, 1e-3),
