@@ -79,12 +79,16 @@ def _print_stability(rep: dict) -> None:
     print(f"  least damped modes at {rep['least_damped_modes_at_kmh']:.1f} km/h (damping ratio -Re/|s|):")
     for m in rep["least_damped_modes"]:
         print(f"    {m['name']:<20s} {m['frequency_hz']:8.3f} Hz  {m['damping_ratio']:+.4f}")
+    for r in rep.get("routh_hurwitz", []):
+        print(f"  Routh-Hurwitz at {r['speed_kmh']:g} km/h: {r['rhp_roots_routh']} right-half-plane roots "
+              f"(eigenvalues: {r['rhp_roots_eigenvalues']}; degree {r['degree']})")
 
 
 def cmd_stability(args) -> int:
     from cosim.studies.report import stability_report, root_locus_rows
     pset = _load(args)
-    rep = stability_report(pset, args.vmin, args.vmax)
+    rep = stability_report(pset, args.vmin, args.vmax,
+                           routh_speeds_kmh=_parse_speeds(args.routh, "--routh") if args.routh else None)
     if args.plot:
         from cosim.studies.plots import root_locus
         root_locus(root_locus_rows(pset), args.plot, f"{pset.vehicle}: root locus", critical_kmh=rep["critical_speed_kmh"])
@@ -168,7 +172,8 @@ def cmd_paper(args) -> int:
     from cosim.studies.seed000 import reproduce
     bar = _progress(1, "seed 000 figures")
     try:
-        res = reproduce(Path(args.out), n_values=args.n, workers=args.workers, progress=bar, scheduler=args.scheduler)
+        res = reproduce(Path(args.out), n_values=args.n, workers=args.workers, progress=bar, scheduler=args.scheduler,
+                        kinematics=args.kinematics)
     finally:
         bar.close()
     if args.json:
@@ -176,6 +181,8 @@ def cmd_paper(args) -> int:
     else:
         print(res["table_ii_markdown"])
         print()
+        print(f"claims of Figs. 3-8 that agree ({res['kinematics']} kinematics): {res['claims_agreeing']} of "
+              f"{len(res['claims'])}")
         print(f"figures, tables and claims written to {args.out}")
     return 0
 
@@ -207,6 +214,10 @@ def cmd_run(args) -> int:
     else:
         print(f"{summary['steps']} steps of {o.step:g} s with {o.algorithm}; results in {summary['results_csv']}, "
               f"plot {summary.get('plot')}")
+        w, fade = summary["rms_window_s"], summary["track_fade_in_end_s"]
+        print(f"summary.json 'rms' covers {w[0]:g}-{w[1]:g} s, the whole run"
+              + ("" if fade is None else f" (the track fades in over its first {summary['track_fade_in_m']:g} m, "
+                                         f"0-{fade:.2f} s)"))
     return 0
 
 
@@ -256,7 +267,7 @@ def cmd_cosim_critical(args) -> int:
     return 0
 
 
-def _parse_speeds(text: str) -> list[float]:
+def _parse_speeds(text: str, option: str = "--speeds") -> list[float]:
     out = []
     for item in text.split(","):
         try:
@@ -264,7 +275,7 @@ def _parse_speeds(text: str) -> list[float]:
         except ValueError:
             v = None
         if v is None or not 0 < v <= 1000:
-            raise _params.ParameterError("--speeds", "speeds", item, "comma-separated speeds, 0 < v <= 1000 km/h")
+            raise _params.ParameterError(option, "speeds", item, "comma-separated speeds, 0 < v <= 1000 km/h")
         out.append(v)
     if len(out) > MAX_LIST:
         raise CosimError(f"--speeds has {len(out)} entries; allowed: at most {MAX_LIST}")
@@ -309,6 +320,9 @@ def cmd_ride(args) -> int:
         for why in sorted({w for r in res["speeds"] for w in r.get("missing", {}).values()}):
             print(f"note: {why}")
         print(f"(m/s^2, m; Sperling Wz; EN 12299 weighted RMS m/s^2) written to {args.out}")
+        print("statistics cover (s): " + ", ".join(
+            f"{r['speed_kmh']:g} km/h {r['statistics_window_s'][0]:.2f}-{r['statistics_window_s'][1]:g}"
+            for r in res["speeds"] if "statistics_window_s" in r) + " (after the settle time and the track's fade-in)")
     return _report_failures(res)
 
 
@@ -331,6 +345,11 @@ def cmd_doe(args) -> int:
             for key, label in res["responses"].items():
                 print(f"{v} km/h main effects on {label}: "
                       + ", ".join(f"{n} {e['effect']:+.4g} ({100 * e['relative']:+.0f} %)" for n, e in eff[key].items()))
+        for r in res["signs"]:
+            print(f"{r['speed_kmh']:g} km/h {r['factor']}: acceleration effect {'>' if r['acc_effect'] > 0 else '<='} 0 "
+                  f"({'as' if r['acc_as_seed'] else 'not as'} seed 001), stroke effect "
+                  f"{'<' if r['stroke_effect'] < 0 else '>='} 0 ({'as' if r['stroke_as_seed'] else 'not as'} seed 001); "
+                  f"linearly unstable tests: {', '.join(map(str, r['unstable_tests'])) or 'none'}")
         print(f"written to {args.out}")
     return _report_failures(res)
 
@@ -527,6 +546,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true")
     p.add_argument("--plot", metavar="FILE", help="write a root-locus PNG")
     _speed_range(p, None, None)
+    p.add_argument("--routh", metavar="KMH,...", help="also count right-half-plane roots by Routh-Hurwitz at "
+                                                      "these speeds (next to the eigenvalue count)")
     p.set_defaults(func=cmd_stability)
 
     p = sub.add_parser("sweep", help="critical speed over the values of one parameter")
@@ -552,7 +573,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("cosim-critical", help="linear critical speed from co-simulated decay runs alone (no eigenvalues)")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
-    _speed_range(p, 10.0, 400.0)
+    _speed_range(p, 10.0, 600.0)
     _opt(p, "--tol", type=float, default=0.02, lo=0, hi=0.5, help="relative accuracy of the critical speed (default 0.02)")
     _opt(p, "--grid", type=int, lo=2, hi=100, lo_open=False, help="bracketing speeds (default: geometric, ratio <= 1.5)")
     _opt(p, "--offset", type=float, default=0.002, lo=-0.05, hi=0.05, lo_open=False, unit="m",
@@ -566,7 +587,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("paper-figures", help="seed 000 Figs. 3-8, Table II and the claims table")
     p.add_argument("--out", default="out/seed000")
-    _opt(p, "--n", type=int, default=20, lo=2, hi=200, lo_open=False, help="values per swept parameter")
+    _opt(p, "--n", type=int, default=20, lo=2, hi=200, lo_open=False, help="values per swept parameter (default 20)")
+    p.add_argument("--kinematics", choices=["consistent", "seed-printed"], default="consistent",
+                   help="power-bogie kinematics: rigid-body-consistent (default) or the seed's printed equations")
     p.add_argument("--json", action="store_true")
     _dask_opts(p)
     p.set_defaults(func=cmd_paper)
@@ -595,7 +618,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("nonlinear-critical", help="nonlinear critical speed and bifurcation diagram by co-simulation")
     p.add_argument("system", help="SSP file, e.g. dist/PowerBogie.ssp (a track component is removed)")
     p.add_argument("--contact", default="flange", help="flange (default), saturated or a path to a contact FMU")
-    _speed_range(p, 100.0, 350.0)
+    _opt(p, "--vmin", type=float, lo=0, hi=1000, unit="km/h",
+         help="lowest speed, km/h (default 0.5 x the linear critical speed)")
+    _opt(p, "--vmax", type=float, lo=0, hi=1000, unit="km/h",
+         help="highest speed, km/h (default 1.1 x the linear critical speed)")
     _opt(p, "--grid", type=int, default=8, lo=2, hi=100, lo_open=False, help="speeds of the bracketing grid (default 8)")
     _opt(p, "--tol", type=float, default=2.0, lo=0, hi=100, unit="km/h", help="final bracket width, km/h (default 2)")
     _opt(p, "--offset", type=float, lo=-0.05, hi=0.05, lo_open=False, unit="m",

@@ -374,6 +374,14 @@ def _contact_parameters(system) -> dict:
     return dict(system.parameters.get(names[0], {})) if names else {}
 
 
+def _statistics_window(table, o: RunOptions) -> dict:
+    """What ``rms`` covers: the whole run, which includes the track's fade-in (start from rest)."""
+    from cosim.physics.track import FADE_IN_M
+    V = o.speed_kmh / 3.6
+    return {"rms_window_s": [float(table["time"][0]), float(table["time"][-1])],
+            "track_fade_in_m": FADE_IN_M, "track_fade_in_end_s": FADE_IN_M / V if V > 0 else None}
+
+
 def run(o: RunOptions, progress=None, keep: bool = True):
     """Run the co-simulation; stream CSVs and write JSON/plots into ``o.out``; return (table, summary).
 
@@ -421,7 +429,7 @@ def run(o: RunOptions, progress=None, keep: bool = True):
     table = canonical_table(res.table) if system.vehicle else res.table
     table.meta.update(speed_kmh=o.speed_kmh, algorithm=o.algorithm, step_s=o.step)
     rms = canon.rms() if canon else {c: float(np.sqrt(np.mean(table[c] ** 2))) for c in table.columns[1:]}
-    summary.update(status="completed", steps=res.steps, **res.info, rms=rms)
+    summary.update(status="completed", steps=res.steps, **res.info, rms=rms, **_statistics_window(table, o))
     if out:
         summary["results_csv"] = str(out / "results.csv")
         if res.strings:

@@ -28,6 +28,18 @@ SEED000_SWEEPS = {
 
 #: search range used by every sweep, km/h
 SEARCH_KMH = {"metro": (5.0, 600.0), "power-bogie": (50.0, 1000.0)}
+#: kinematic variants of the power-bogie model (PowerBogieModel's ``seed_literal``)
+KINEMATICS = {"consistent": False, "seed-printed": True}
+
+
+def model_for(pset, kinematics: str = "consistent"):
+    """The linear model of a parameter set; the power bogie with the chosen kinematics."""
+    if kinematics not in KINEMATICS:
+        raise ConfigurationError(f"--kinematics {kinematics!r} is invalid; allowed: {', '.join(KINEMATICS)}")
+    if pset.vehicle == "power-bogie" and KINEMATICS[kinematics]:
+        from cosim.reference.power_bogie import PowerBogieModel
+        return PowerBogieModel(pset, seed_literal=True)
+    return build_model(pset)
 
 
 #: cost of one critical-speed search on one core, s (measured here with bench/bench_stability.py:
@@ -47,6 +59,7 @@ class Case:
 
     vehicle: str
     overrides: dict
+    kinematics: str = "consistent"
 
     def label(self) -> str:
         return ", ".join(f"{k}={v}" for k, v in self.overrides.items()) or "parameter set"
@@ -56,7 +69,7 @@ class Case:
         if self.overrides:                  # as params.load(vehicle, overrides=...) does
             pset = pset.with_values(self.overrides, origin="--set")
         lo, hi = SEARCH_KMH[self.vehicle]
-        cs = critical_speed(build_model(pset), lo, hi)
+        cs = critical_speed(model_for(pset, self.kinematics), lo, hi)
         return {"critical_speed_kmh": cs.speed_kmh,
                 "hunting_frequency_hz": cs.frequency_hz,
                 "critical_mode": None if cs.mode is None else cs.mode.name}
@@ -83,7 +96,8 @@ def _values(report) -> list[dict]:
     return [o.value if o.ok else _EMPTY for o in report.outcomes]
 
 
-def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progress=None, scheduler=None) -> dict:
+def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progress=None, scheduler=None,
+          kinematics: str = "consistent") -> dict:
     """Critical speed for each value of one parameter.
 
     Parameters
@@ -95,6 +109,8 @@ def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progre
         Values in the parameter's SI unit; each is validated before any case runs.
     overrides : dict, optional
         Other parameters to change for every case.
+    kinematics : {"consistent", "seed-printed"}, optional
+        Power bogie: rigid-body-consistent kinematics (default) or the seed's printed ones.
 
     Returns
     -------
@@ -103,17 +119,18 @@ def sweep(vehicle: str, param: str, values, overrides=None, workers=None, progre
         ``hunting_frequency_hz``, ``critical_mode``, ``failures`` and ``where`` (the engine's
         choice, :func:`cosim.studies.engine.run_cases`).
     """
-    return sweeps(vehicle, {param: values}, overrides, workers, progress, scheduler)[param]
+    return sweeps(vehicle, {param: values}, overrides, workers, progress, scheduler, kinematics)[param]
 
 
-def sweeps(vehicle: str, values: dict, overrides=None, workers=None, progress=None, scheduler=None) -> dict:
+def sweeps(vehicle: str, values: dict, overrides=None, workers=None, progress=None, scheduler=None,
+           kinematics: str = "consistent") -> dict:
     """Several one-parameter sweeps as ONE batch of cases (one choice of where, one cluster at most).
 
     Parameters
     ----------
     values : dict
         ``{param: values}``; every value is validated before any case runs.
-    vehicle, overrides, workers, progress, scheduler :
+    vehicle, overrides, workers, progress, scheduler, kinematics :
         As :func:`sweep`.
 
     Returns
@@ -121,6 +138,7 @@ def sweeps(vehicle: str, values: dict, overrides=None, workers=None, progress=No
     dict
         ``{param: the result of sweep(vehicle, param, values[param])}``, in the order of ``values``.
     """
+    model_for(_params.load(vehicle), kinematics) if kinematics != "consistent" else None   # bad name: error first
     base = dict(overrides or {})
     pset = _params.load(vehicle, overrides=base)
     cases, spans = [], {}
@@ -128,7 +146,7 @@ def sweeps(vehicle: str, values: dict, overrides=None, workers=None, progress=No
         for v in vals:  # validate every value first: bad input fails before any work
             pset.with_values({param: v}, origin=f"--values ({param})")
         spans[param] = (len(cases), len(cases) + len(vals))
-        cases += [Case(vehicle, {**base, param: v}) for v in vals]
+        cases += [Case(vehicle, {**base, param: v}, kinematics) for v in vals]
     rep = run_cases(cases, workers, progress, scheduler)
     res = _values(rep)
     out = {}
