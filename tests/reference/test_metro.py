@@ -111,16 +111,28 @@ def test_klingel_wavelength_of_a_free_wheelset(model):
     assert _free_wheelset_wavelength(p, 3.0) == pytest.approx(got, rel=0.002)
 
 
-def test_gravitational_stiffness_of_the_wheelset_on_rails(model):
-    """Rigid-contact limit, quasi-static: with bounce and roll free to settle on the rails
-    the lateral restoring stiffness is 2 W lambda / a, because the centre of a coned wheelset
-    on knife-edge rails rises by lambda y^2 / a (geometry, independent of the matrices)."""
-    p = model.p.with_values({"f12": 0.0, "K_rz": model.p.K_rz * 1e4})  # no spin creep; stiff rails
+@pytest.mark.parametrize("lam", [0.05, 0.3])
+def test_gravitational_stiffness_of_the_wheelset_on_rails(model, lam):
+    """Rigid-contact limit, quasi-static: with bounce and roll free to settle on the rails,
+    the lateral restoring stiffness is W d^2 z / dy^2 of the wheelset centre's rise.
+
+    The rise follows from the penetration functions of docs/metro_model.md ("normal contact"),
+    not from the matrices: delta_L = lam y - z - a phi + phi y + lam phi z + (lam a / 2) phi^2
+    and its mirror image delta_R; delta_L = delta_R = 0 gives phi = lam y / a + O(y^3) and
+    z = phi y + (lam a / 2) phi^2 = (lam / a) (1 + lam^2 / 2) y^2, so k = 2 W lam / a (1 + lam^2 / 2).
+    The lam^2 / 2 part is the preload term W lam a of the roll row: dropping it moves k by
+    lam^2 / 2 (0.125 % at the metro's 0.05, 4.5 % at 0.3), flipping its sign by twice that.
+    Rails 1e7 times stiffer make the elastic correction W / (4 K_rz a lam) < 1e-6; the tolerance
+    (2e-5) is below a fiftieth of the term's smallest effect.
+    """
+    p = model.p.with_values({"f12": 0.0, "K_rz": model.p.K_rz * 1e7, "lambda": lam})  # no spin creep
     Kc, _, _, _ = contact_matrices(p, 20.0)
     Kn = Kc[:3, :3]
     k_eff = Kn[0, 0] - Kn[0, 1:] @ np.linalg.solve(Kn[1:, 1:], Kn[1:, 0])
     W = wheelset_load(p)
-    assert k_eff == pytest.approx(2 * W * p["lambda"] / p.a, rel=0.005)
+    k_geometry = 2 * W * lam / p.a * (1 + lam**2 / 2)
+    assert k_eff == pytest.approx(k_geometry, rel=2e-5)
+    assert abs(k_eff - 2 * W * lam / p.a) > 50 * 2e-5 * k_geometry   # the term is resolved
 
 
 def test_gyroscopic_coupling_is_skew_and_proportional_to_speed(model):
