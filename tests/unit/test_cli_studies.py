@@ -1,6 +1,7 @@
 """Study commands: JSON keys, bad input refused before any case, failed cases reported."""
 import json
 
+import numpy as np
 import pytest
 
 from cosim import cli
@@ -13,15 +14,59 @@ def run(capsys, *argv):
     return rc, out.out, out.err
 
 
-def test_ride_monolithic_json_keys(capsys, tmp_path):
+def _max_gain(f1, f2, f3, f4, q4, f5=None, q5=None, f6=None, q6=None, k=1.0):
+    """max |W(f)| over 0.01..400 Hz of an EN 12299 weighting, typed from the standard's form
+    (band limit x transition x optional step, REFERENCE.md sec. 5), not from cosim.studies.comfort."""
+    s = 2j * np.pi * np.geomspace(0.01, 400, 200_000)
+    w = [2 * np.pi * f for f in (f1, f2, f3, f4)]
+    q1 = 1 / np.sqrt(2)
+    h = s**2 / (s**2 + w[0] * s / q1 + w[0] ** 2) * w[1] ** 2 / (s**2 + w[1] * s / q1 + w[1] ** 2)
+    h = h * (1 + s / w[2]) / (1 + s / (q4 * w[3]) + s**2 / w[3] ** 2)
+    if f5 is not None:
+        w5, w6 = 2 * np.pi * f5, 2 * np.pi * f6
+        h = h * k * (1 + s / (q5 * w5) + s**2 / w5**2) / (1 + s / (q6 * w6) + s**2 / w6**2)
+    return float(np.abs(h).max())
+
+
+def _sperling_b_max():
+    """max over 0.5..30 Hz of Sperling's lateral weighting 1.25 B(f) (REFERENCE.md sec. 5)."""
+    f = np.linspace(0.5, 30, 100_000)
+    b = 0.588 * np.sqrt((1.911 * f**2 + 0.0625 * f**4) / ((1 - 0.277 * f**2) ** 2 + (1.563 * f - 0.0368 * f**3) ** 2))
+    return 1.25 * float(b.max())
+
+
+def test_ride_monolithic_json_metrics_against_their_definitions(capsys, tmp_path):
+    """The JSON's ride metrics against the same response analysed here by other means:
+    standard deviations by numpy (ddof=1, seed's MATLAB std) on the response recomputed by the
+    monolithic model; weighted RMS and Sperling below their Parseval bounds (max gain of the
+    weighting times the RMS of the signal); and a rougher ride at 90 km/h than at 15."""
+    from cosim.compare import default_track_values, monolithic_response
+    from cosim import params
     rc, out, _ = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,90", "--stop", "5",
                      "--scheduler", "serial", "--out", str(tmp_path), "--json")
     assert rc == 0
     res = json.loads(out)
     assert [r["speed_kmh"] for r in res["speeds"]] == [15.0, 90.0]
-    for k in ("std_acc_lateral", "std_stroke_lateral", "sperling_lateral", "sperling_vertical",
-              "en12299_wd_lateral", "en12299_wb_vertical"):
-        assert all(r[k] > 0 for r in res["speeds"]), k
+    p = params.load("metro")
+    track = {**default_track_values(p), "track_class": res["track_class"], "seed": res["seed"]}
+    wd_max = _max_gain(0.4, 100, 2, 2, 0.63)
+    wb_max = _max_gain(0.4, 100, 16, 16, 0.63, 2.5, 0.8, 4, 0.8, 0.4)
+    for r in res["speeds"]:
+        tab = monolithic_response(p, r["speed_kmh"], 5.0, 1e-4, track)    # the reference's h = step / 10
+        col = {c: tab.data[::10, i] for i, c in enumerate(tab.columns)}    # on the 1 ms output grid
+        keep = col["time"] >= 1.0 - 1e-12
+        ay, az, y = col["carbody.y_ddot"][keep], col["carbody.z_ddot"][keep], col["carbody.y"][keep]
+        assert r["std_acc_lateral"] == pytest.approx(np.std(ay, ddof=1), rel=1e-9)
+        assert r["std_stroke_lateral"] == pytest.approx(np.std(y, ddof=1), rel=1e-9)
+        assert r["std_acc_vertical"] == pytest.approx(np.std(az, ddof=1), rel=1e-9)
+        rms_y, rms_z = np.sqrt(np.mean(ay**2)), np.sqrt(np.mean(az**2))
+        assert 0 < r["en12299_wd_lateral"] <= 1.02 * wd_max * rms_y
+        assert 0 < r["en12299_wb_vertical"] <= 1.02 * wb_max * rms_z
+        # Sperling: integral of (100 B)^2 G over the band <= (100 B_max)^2 var (x2 for Welch's estimate)
+        assert 0 < r["sperling_lateral"] <= (2 * 2 * (100 * _sperling_b_max()) ** 2 * np.var(ay)) ** 0.15
+    slow, fast = res["speeds"]
+    assert fast["std_acc_lateral"] > 2 * slow["std_acc_lateral"]
+    assert fast["sperling_lateral"] > slow["sperling_lateral"]
     assert (tmp_path / "ride_time_histories.png").stat().st_size > 10_000
 
 
