@@ -17,9 +17,10 @@ from cosim.studies import cosim_critical as cc
 
 @pytest.fixture(scope="module")
 def eig():
-    """Monolithic answers: (critical speed km/h, frequency Hz) per vehicle."""
+    """Monolithic answers by the eigenvalue search: (critical speed km/h, frequency Hz) per vehicle
+    (power bogie 426.1 km/h, 7.91 Hz; metro 367.5 km/h, 6.47 Hz, docs/assumptions.md)."""
     out = {}
-    for vehicle, lo, hi in (("power-bogie", 100.0, 400.0), ("metro", 5.0, 100.0)):
+    for vehicle, lo, hi in (("power-bogie", 100.0, 600.0), ("metro", 5.0, 600.0)):
         cs = critical_speed(build_model(params.load(vehicle)), lo, hi)
         out[vehicle] = (cs.speed_kmh, cs.frequency_hz)
     return out
@@ -34,8 +35,9 @@ def _print(name, res, ref, wall):
 
 
 def test_power_bogie_critical_speed_matches_eigenvalues(dist, eig):
+    """Decay runs alone bracket the eigenvalue search's critical speed (independent of it)."""
     t0 = time.perf_counter()
-    res = cc.cosim_critical_speed(dist / "PowerBogie.ssp", 200.0, 320.0, n_grid=3, grid="linear")
+    res = cc.cosim_critical_speed(dist / "PowerBogie.ssp", 380.0, 470.0, n_grid=3, grid="linear")
     _print("power bogie", res, eig["power-bogie"], time.perf_counter() - t0)
     vc, fc = eig["power-bogie"]
     assert res["critical_speed_kmh"] == pytest.approx(vc, rel=0.02)
@@ -52,9 +54,9 @@ def test_power_bogie_critical_speed_matches_eigenvalues(dist, eig):
 
 
 def test_metro_critical_speed_matches_eigenvalues(dist, eig):
-    """The car-body-yaw instability of the metro at ~23 km/h (0.41 Hz), track removed."""
+    """The metro's wheelset hunting (eigenvalue search: 367.5 km/h, 6.47 Hz), track removed."""
     t0 = time.perf_counter()
-    res = cc.cosim_critical_speed(dist / "MetroVehicle.ssp", 15.0, 35.0, n_grid=3, grid="linear")
+    res = cc.cosim_critical_speed(dist / "MetroVehicle.ssp", 330.0, 400.0, n_grid=3, grid="linear")
     wall = time.perf_counter() - t0
     _print("metro", res, eig["metro"], wall)
     vc, fc = eig["metro"]
@@ -66,12 +68,13 @@ def test_metro_critical_speed_matches_eigenvalues(dist, eig):
     assert all(g["periods"] >= 0.9 * res["options"]["periods"] for g in res["growth_rates"])
 
 
-def test_power_bogie_growth_rate_at_300_kmh_matches_least_damped_eigenvalue(dist):
-    table, _ = run(RunOptions(ssp=dist / "PowerBogie.ssp", speed_kmh=300.0, stop=2.5, offset=0.002))
+def test_power_bogie_growth_rate_at_450_kmh_matches_least_damped_eigenvalue(dist):
+    """450 km/h, above the critical speed (426 km/h): the fitted growth is the eigenvalue's."""
+    table, _ = run(RunOptions(ssp=dist / "PowerBogie.ssp", speed_kmh=450.0, stop=2.5, offset=0.002))
     g = cc.growth_rate(table)
-    w = eigenvalues(build_model(params.load("power-bogie")), 300.0 / 3.6)
+    w = eigenvalues(build_model(params.load("power-bogie")), 450.0 / 3.6)
     s = w[np.argmax(w.real)]
-    print(f"\npower bogie 300 km/h: sigma co-sim {g['sigma']:.5f} vs eigenvalue {s.real:.5f} 1/s; "
+    print(f"\npower bogie 450 km/h: sigma co-sim {g['sigma']:.5f} vs eigenvalue {s.real:.5f} 1/s; "
           f"{g['frequency_hz']:.4f} vs {abs(s.imag) / (2 * np.pi):.4f} Hz")
     assert s.real > 0 and g["sigma"] == pytest.approx(s.real, rel=0.10)
     assert g["frequency_hz"] == pytest.approx(abs(s.imag) / (2 * np.pi), rel=0.02)
@@ -128,10 +131,11 @@ def test_cli_errors_are_clear(dist, tmp_path, capsys):
     assert zipfile.is_zipfile(dist / "PowerBogie.ssp")
 
 
-def test_cli_json(dist, capsys):
+def test_cli_json(dist, capsys, eig):
+    """The CLI's co-simulated critical speed against the eigenvalue search, within 2 %."""
     import json
-    assert main(["cosim-critical", str(dist / "PowerBogie.ssp"), "--vmin", "240", "--vmax", "270", "--json"]) == 0
+    assert main(["cosim-critical", str(dist / "PowerBogie.ssp"), "--vmin", "410", "--vmax", "440", "--json"]) == 0
     res = json.loads(capsys.readouterr().out)
-    assert res["critical_speed_kmh"] == pytest.approx(254.9, rel=0.02)
+    assert res["critical_speed_kmh"] == pytest.approx(eig["power-bogie"][0], rel=0.02)
     assert {"critical_speed_kmh", "frequency_hz", "growth_rates", "runs"} <= set(res)
     assert all({"speed_kmh", "sigma", "frequency_hz"} <= set(g) for g in res["growth_rates"])

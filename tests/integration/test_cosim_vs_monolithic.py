@@ -32,10 +32,21 @@ def test_power_bogie_stable_and_exact_up_to_the_critical_speed(dist, speed):
     assert res["max_nrmse"] < 1e-6, res["nrmse"]
 
 
-def test_metro_stable_at_1ms_from_15kmh_to_the_critical_speed(dist):
-    for speed in (15.0, 22.9):
-        table, _ = run(RunOptions(ssp=dist / "MetroVehicle.ssp", speed_kmh=speed, stop=3.0, step=1e-3, offset=0.002))
-        assert np.all(np.isfinite(table.data)) and np.abs(table["wheelset1.y"]).max() < 0.03
+@pytest.mark.parametrize("speed", [15.0, 360.0])
+def test_metro_stable_at_1ms_from_15kmh_to_the_critical_speed(dist, speed, tmp_path):
+    """From 15 km/h to just below the critical speed (367.5 km/h by the eigenvalue search) the
+    co-simulation at 1 ms follows the monolithic model from a 2 mm offset of wheelset 1: within
+    1 % NRMSE, its largest lateral excursion within 1 % of the monolithic one, and that one
+    inside the flange clearance delta = 9.23 mm (seed 001 Table 4) where the linear model holds."""
+    from cosim import params
+    res = compare(RunOptions(ssp=dist / "MetroVehicle.ssp", speed_kmh=speed, stop=3.0, step=1e-3, offset=0.002,
+                             out=tmp_path), signals=["wheelset1.y", "bogie1.y", "carbody.y"])
+    assert res["max_nrmse"] < 0.01, res["nrmse"]
+    from cosim.results import Table
+    co, mono = Table.from_csv(tmp_path / "results.csv"), Table.from_csv(tmp_path / "monolithic.csv")
+    y_co, y_mo = np.abs(co["wheelset1.y"]).max(), np.abs(mono["wheelset1.y"]).max()
+    assert np.all(np.isfinite(co.data)) and y_co == pytest.approx(y_mo, rel=0.01)
+    assert 0.002 <= y_mo < params.load("metro").delta
 
 
 @pytest.mark.parametrize("law", ["flange", "saturated"])

@@ -36,22 +36,30 @@ def test_ride_cosim_and_monolithic_agree_on_a_local_cluster(dist, tmp_path):
 
 def test_nonlinear_search_with_linear_contact_finds_the_linear_critical_speed(dist):
     """With the linear Kalker law nothing bounds or starts hunting but the linear instability:
-    the 'nonlinear' critical speed must equal the eigenvalue result (power bogie, 254.9 km/h)."""
-    res = nonlinear_critical_speed(dist / "PowerBogie.ssp", str(dist / "KalkerContact.fmu"), 200.0, 300.0,
+    the 'nonlinear' critical speed must equal the eigenvalue search's result (power bogie, 426.1 km/h)."""
+    from cosim import params
+    from cosim.reference import build_model
+    from cosim.reference.stability import critical_speed
+    v_eig = critical_speed(build_model(params.load("power-bogie")), 100.0, 600.0).speed_kmh
+    res = nonlinear_critical_speed(dist / "PowerBogie.ssp", str(dist / "KalkerContact.fmu"), 380.0, 480.0,
                                    n_grid=4, tol_kmh=4.0, small_offset=None, stop=5.0, max_stop=5.0, workers=2)
     assert not res["failures"] and res["status"] == "found"
-    assert res["nonlinear_critical_speed_kmh"] == pytest.approx(res["linear_critical_speed_kmh"], rel=0.02)
+    assert res["nonlinear_critical_speed_kmh"] == pytest.approx(v_eig, rel=0.02)
+    assert res["linear_critical_speed_kmh"] == pytest.approx(v_eig, rel=1e-3)
 
 
 def test_flange_bounds_the_hunting_motion_just_beyond_the_clearance(dist, tmp_path):
-    """Above the linear critical speed the flange (K_ry = 16 MN/m beyond delta = 9.23 mm) turns
-    the growing hunting motion into a limit cycle: its amplitude lies just beyond delta."""
+    """Above the linear critical speed (426 km/h, 7.91 Hz) the flange (K_ry = 16 MN/m beyond
+    delta = 9.23 mm) turns the growing hunting motion into a limit cycle: its amplitude lies
+    beyond delta but well short of twice it (the flange is far stiffer than the creep forces),
+    and the flange's added stiffness raises the frequency above the linear hunting frequency.
+    (Measured at 460 km/h: 14.1 mm, 8.95 Hz.)"""
     from cosim.studies.cosim_critical import track_free_copy
     free, _ = track_free_copy(dist / "PowerBogie.ssp", tmp_path)
-    r = limit_cycle_case(LimitCycleCase(str(free), 300.0, "flange", 0.01, "large", stop=5.0, max_stop=5.0))
+    r = limit_cycle_case(LimitCycleCase(str(free), 460.0, "flange", 0.01, "large", stop=5.0, max_stop=5.0))
     assert r["persists"] and r["diverged"] is None
-    assert 9.23 < r["amplitude_mm"] < 9.23 + 5.0
-    assert 3.5 < r["frequency_hz"] < 6.0
+    assert 9.23 < r["amplitude_mm"] < 2 * 9.23
+    assert 7.91 < r["frequency_hz"] < 1.5 * 7.91
 
 
 def test_nonlinear_cases_use_the_law_next_to_the_original_system(dist, monkeypatch):
@@ -70,5 +78,11 @@ def test_nonlinear_cases_use_the_law_next_to_the_original_system(dist, monkeypat
     assert res["status"] == "every run failed (see failures)" and res["track_removed"] == ["track"]
     assert {Path(c.contact) for c in seen} == {dist / "FlangeContact.fmu"}
     assert all(Path(c.ssp) != dist / "MetroVehicle.ssp" for c in seen)
-    assert res["window_s"] == pytest.approx(3 / res["linear_critical_frequency_hz"])   # 0.41 Hz car body mode
+    # three periods of the critical mode (the eigenvalue search: 6.47 Hz wheelset hunting), at least 1 s
+    from cosim import params
+    from cosim.reference import build_model
+    from cosim.reference.stability import critical_speed
+    f_eig = critical_speed(build_model(params.load("metro")), 5.0, 600.0).frequency_hz
+    assert res["linear_critical_frequency_hz"] == pytest.approx(f_eig, rel=1e-3)
+    assert res["window_s"] == pytest.approx(max(1.0, 3 / res["linear_critical_frequency_hz"]))
     assert res["stop_s"] == float(int(res["stop_s"])) and res["stop_s"] >= 2 * res["window_s"] + 2
