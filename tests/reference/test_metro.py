@@ -193,4 +193,24 @@ def test_critical_speed_brackets_a_zero_crossing(model):
     cs = st.critical_speed(model, 5, 600)
     assert cs.speed_kmh is not None
     assert st.max_real_part(model, (cs.speed_kmh - 0.1) * KMH) < 0 < st.max_real_part(model, (cs.speed_kmh + 0.1) * KMH)
-    assert cs.wavelength_m == pytest.approx(cs.speed_kmh * KMH / cs.mode.frequency_hz)
+
+
+def test_hunting_wavelength_is_the_spatial_period_of_a_simulated_hunting_motion(model):
+    """The critical mode's wavelength against the distance the vehicle runs per cycle of a
+    time-domain hunting motion (exact linear response from an offset of wheelset 1, zero
+    crossings of wheelset1.y), and between the two classic bounds: Klingel's free wheelset
+    2 pi sqrt(r0 a / lambda) and the rigid bogie's L_w sqrt(1 + (l_p / a)^2) (Wickens)."""
+    cs = st.critical_speed(model, 5, 600)
+    V = cs.speed_kmh * KMH
+    h, n = 1e-3, 2000
+    x0 = np.zeros(model.n_states)
+    x0[model.labels.index("wheelset1.y")] = 1e-3
+    y = simulate(model, V, h, n, x0=x0)["wheelset1.y"][n // 2:]       # after the fast transients
+    down = np.flatnonzero((y[:-1] > 0) & (y[1:] <= 0))
+    t = (down + y[down] / (y[down] - y[down + 1])) * h                   # interpolated crossings
+    period = np.mean(np.diff(t))
+    assert len(down) >= 4
+    assert cs.wavelength_m == pytest.approx(V * period, rel=0.01)
+    p = model.p
+    klingel = 2 * np.pi * np.sqrt(p.r0 * p.a / p["lambda"])
+    assert klingel < cs.wavelength_m < klingel * np.sqrt(1 + (p.l_p / p.a) ** 2)
