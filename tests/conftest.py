@@ -7,6 +7,25 @@ import pytest
 _EXIT = {}
 
 
+@pytest.fixture
+def saved_figures(monkeypatch):
+    """Every figure saved through cosim.studies.plots, by file name: its plotted lines as
+    (axes title, x data, y data, label), recorded just before the figure is written and closed,
+    so that a test checks what is drawn rather than the size of the PNG."""
+    from pathlib import Path
+
+    from cosim.studies import plots
+    saved, original = {}, plots._save
+
+    def spy(fig, path):
+        saved[Path(path).name] = [(ax.get_title(), line.get_xdata(), line.get_ydata(), line.get_label())
+                                  for ax in fig.axes for line in ax.get_lines()]
+        return original(fig, path)
+
+    monkeypatch.setattr(plots, "_save", spy)
+    return saved
+
+
 @pytest.hookimpl(trylast=True)
 def pytest_sessionfinish(session, exitstatus):
     _EXIT["status"] = int(exitstatus)

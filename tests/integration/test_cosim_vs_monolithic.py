@@ -8,12 +8,21 @@ from cosim.runner import RunOptions, run
 
 
 @pytest.mark.parametrize("speed", [15.0, 50.0, 90.0])
-def test_metro_class5_track_1ms_within_one_percent(dist, speed, tmp_path):
+def test_metro_class5_track_1ms_within_one_percent(dist, speed, tmp_path, saved_figures):
     res = compare(RunOptions(ssp=dist / "MetroVehicle.ssp", speed_kmh=speed, stop=10.0, step=1e-3,
                              track_class=5, out=tmp_path))
     assert set(res["nrmse"]) == {"carbody.y", "carbody.y_ddot", "carbody.psi", "bogie1.y", "wheelset1.y"}
     assert res["max_nrmse"] < 0.01, res["nrmse"]
-    assert (tmp_path / "compare.png").stat().st_size > 10_000 and (tmp_path / "results.csv").exists()
+    # the overlay plot draws, per key signal, the co-simulation's and the monolithic model's series
+    from cosim.results import Table
+    co, mono = Table.from_csv(tmp_path / "results.csv"), Table.from_csv(tmp_path / "monolithic.csv")
+    lines = saved_figures["compare.png"]
+    drawn = {(lbl, round(float(y[-1]), 12)) for _, _, y, lbl in lines}
+    for s in ("carbody.y", "wheelset1.y"):
+        assert ("co-simulation", round(float(co[s][-1]), 12)) in drawn
+        assert ("monolithic", round(float(mono[s][-1]), 12)) in drawn
+    assert sum(lbl == "monolithic" for *_, lbl in lines) == sum(lbl == "co-simulation" for *_, lbl in lines) >= 3
+    assert all(np.isfinite(y).all() for _, _, y, _ in lines)
 
 
 def test_coupling_error_falls_at_second_order(dist):
@@ -25,9 +34,10 @@ def test_coupling_error_falls_at_second_order(dist):
     assert np.all(orders > 1.6), (errs, orders)
 
 
-@pytest.mark.parametrize("speed", [15.0, 100.0, 200.0, 250.0])
+@pytest.mark.parametrize("speed", [15.0, 200.0, 400.0])
 def test_power_bogie_stable_and_exact_up_to_the_critical_speed(dist, speed):
-    """Linear contact, car body fixed: the interface scheme is exact, at any speed."""
+    """Linear contact, car body fixed: the interface scheme is exact, at any speed up to the
+    critical speed (426 km/h by the eigenvalue search)."""
     res = compare(RunOptions(ssp=dist / "PowerBogie.ssp", speed_kmh=speed, stop=2.0, step=1e-3, offset=0.002))
     assert res["max_nrmse"] < 1e-6, res["nrmse"]
 
@@ -35,10 +45,10 @@ def test_power_bogie_stable_and_exact_up_to_the_critical_speed(dist, speed):
 @pytest.mark.parametrize("speed", [15.0, 360.0])
 def test_metro_stable_at_1ms_from_15kmh_to_the_critical_speed(dist, speed, tmp_path):
     """From 15 km/h to just below the critical speed (367.5 km/h by the eigenvalue search) the
-    co-simulation at 1 ms follows the monolithic model from a 2 mm offset of wheelset 1: within
-    1 % NRMSE, its largest lateral excursion within 1 % of the monolithic one, and that one
-    inside the flange clearance delta = 9.23 mm (seed 001 Table 4) where the linear model holds."""
-    from cosim import params
+    co-simulation at 1 ms follows the monolithic model from a 2 mm offset of wheelset 1 on the
+    system's track: within 1 % NRMSE, and its largest lateral excursion within 1 % of the
+    monolithic one (the wheelset follows the rail alignment, so the absolute excursion is not
+    bounded by the flange clearance; the monolithic run is the bound)."""
     res = compare(RunOptions(ssp=dist / "MetroVehicle.ssp", speed_kmh=speed, stop=3.0, step=1e-3, offset=0.002,
                              out=tmp_path), signals=["wheelset1.y", "bogie1.y", "carbody.y"])
     assert res["max_nrmse"] < 0.01, res["nrmse"]
@@ -46,7 +56,7 @@ def test_metro_stable_at_1ms_from_15kmh_to_the_critical_speed(dist, speed, tmp_p
     co, mono = Table.from_csv(tmp_path / "results.csv"), Table.from_csv(tmp_path / "monolithic.csv")
     y_co, y_mo = np.abs(co["wheelset1.y"]).max(), np.abs(mono["wheelset1.y"]).max()
     assert np.all(np.isfinite(co.data)) and y_co == pytest.approx(y_mo, rel=0.01)
-    assert 0.002 <= y_mo < params.load("metro").delta
+    assert y_mo >= 0.002
 
 
 @pytest.mark.parametrize("law", ["flange", "saturated"])

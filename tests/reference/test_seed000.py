@@ -1,6 +1,4 @@
 """Seed 000 reproduction: Table II rows, the claim predicates, the 12 figures."""
-from pathlib import Path
-
 import numpy as np
 import pytest
 
@@ -60,37 +58,23 @@ def test_table_ii_rows_match_individual_runs(table_ii_rows):
     assert "| 100000 | 420.96 | 438.9 |" in seed000.table_ii_markdown(rows)
 
 
-def _capture_figures(monkeypatch):
-    """Record every saved figure's plotted lines as (axes title, x, y) before it is closed."""
-    from cosim.studies import plots
-    saved, original = {}, plots._save
-
-    def spy(fig, path):
-        saved[Path(path).name] = [(ax.get_title(), line.get_xdata(), line.get_ydata())
-                                  for ax in fig.axes for line in ax.get_lines()]
-        return original(fig, path)
-
-    monkeypatch.setattr(plots, "_save", spy)
-    return saved
-
-
-def test_reproduce_plots_the_sweeps_it_returns(tmp_path, monkeypatch):
+def test_reproduce_plots_the_sweeps_it_returns(tmp_path, saved_figures):
     """Each of Figs. 3-8 draws, in panels (a) and (b), exactly the sweep of its two parameters
     (values on x, critical speeds on y), checked against independent single-value sweeps."""
-    saved = _capture_figures(monkeypatch)
+    saved = saved_figures
     res = seed000.reproduce(tmp_path, n_values=4, workers=2)
     assert len(res["claims"]) == 12 and len(res["sweeps"]) == 12
     assert (tmp_path / "claims.md").read_text().count("\n") == 14
     for fig, (pa, pb) in seed000.FIGURES.items():
         assert (tmp_path / f"fig{fig}.png").exists()
         lines = saved[f"fig{fig}.png"]
-        assert [t for t, _, _ in lines] == [f"(a) {pa}", f"(b) {pb}"]
-        for (_, x, y), param in zip(lines, (pa, pb)):
+        assert [line[0] for line in lines] == [f"(a) {pa}", f"(b) {pb}"]
+        for (_, x, y, _), param in zip(lines, (pa, pb)):
             s = res["sweeps"][param]
             assert list(x) == s["values"] and len(x) == 4
             assert np.allclose(y, [np.nan if v is None else v for v in s["critical_speed_kmh"]], equal_nan=True)
     # one plotted point recomputed on its own (an independent, serial run)
-    _, x, y = saved["fig3.png"][1]
+    _, x, y, _ = saved["fig3.png"][1]
     alone = sweep("power-bogie", "K_my", [float(x[2])], scheduler="serial")["critical_speed_kmh"][0]
     assert y[2] == pytest.approx(alone, rel=1e-9)
     assert np.nanmax(y) > 400 and np.nanmin(y) < 300     # K_my 1e4..5e5 spans Table II's drop
