@@ -109,6 +109,10 @@ def test_klingel_wavelength_of_a_free_wheelset(model):
     assert got == pytest.approx(corrected, rel=0.003)
     # and the kinematic wavelength does not depend on the speed
     assert _free_wheelset_wavelength(p, 3.0) == pytest.approx(got, rel=0.002)
+    # rigid-contact limit without spin creep: the roll-rate term (1.4 %) resolved 700 times over
+    # (what is left above, -0.16 %, is the rails' elasticity)
+    rigid = p.with_values({"f12": 0.0, "f22": 0.0, "K_rz": p.K_rz * 1e4})
+    assert _free_wheelset_wavelength(rigid, 1.0) == pytest.approx(corrected, rel=2e-5)
 
 
 @pytest.mark.parametrize("lam", [0.05, 0.3])

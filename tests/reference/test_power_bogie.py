@@ -358,7 +358,9 @@ def test_klingel_wavelength_of_a_free_wheelset(model, p):
     ev = np.linalg.eigvals(A)
     kin = ev[(np.abs(ev) < 50) & (ev.imag > 1e-9)]
     assert kin.size == 1
-    assert 2 * np.pi * V / kin[0].imag == pytest.approx(2 * np.pi * np.sqrt(p.r * p.b / p["lambda"]), rel=0.01)
+    # measured 8e-9 off: a 1 % tolerance would hide any term below 1 % (e.g. the gravitational
+    # diagonal, 3e-6 here), so the check is as tight as the eigenvalue solver allows
+    assert 2 * np.pi * V / kin[0].imag == pytest.approx(2 * np.pi * np.sqrt(p.r * p.b / p["lambda"]), rel=1e-6)
     assert abs(kin[0].real) < 0.05 * kin[0].imag     # neutrally stable kinematic oscillation
 
 
