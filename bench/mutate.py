@@ -8,6 +8,7 @@ selected test fails is reported as "survived".
     .venv/bin/python bench/mutate.py                  # all mutations, markdown table on stdout
     .venv/bin/python bench/mutate.py --only grav-sign --timeout 300
     .venv/bin/python bench/mutate.py --list
+    .venv/bin/python bench/mutate.py --integration    # also the integration tests named per mutation
 
 The copy lives in a temporary folder (removed at the end); the tests import ``cosim`` from the
 copy (checked before any mutation), with this interpreter.
@@ -30,7 +31,8 @@ IGNORE = shutil.ignore_patterns(".venv", ".git", "dist", "out", "__pycache__", "
 
 @dataclass(frozen=True)
 class Mutation:
-    """One planted mistake: ``old`` -> ``new`` in ``path``; ``tests`` are pytest arguments."""
+    """One planted mistake: ``old`` -> ``new`` in ``path``; ``tests`` are pytest arguments,
+    ``integration`` more of them run only with ``--integration`` (they build the FMUs)."""
 
     name: str
     what: str
@@ -38,6 +40,7 @@ class Mutation:
     old: str
     new: str
     tests: tuple[str, ...]
+    integration: tuple[str, ...] = ()
 
 
 MUTATIONS = [
@@ -65,11 +68,13 @@ MUTATIONS = [
              ("tests/unit/test_master*.py",)),
     Mutation("trailer-gyro-sign", "TrailerBogie (FMU physics): gyroscopic roll moment of the wheelsets, sign flipped",
              "cosim/physics/trailer_bogie.py", "F[w][i_phi] += h * qd[i_psi]", "F[w][i_phi] -= h * qd[i_psi]",
-             ("tests/reference/test_metro_subsystems.py",)),
+             ("tests/reference/test_metro_subsystems.py",),
+             ("tests/integration/test_bogie_bodies.py::test_trailer_bogie_fmu_is_bogie1s_rows_of_the_global_equations",)),
     Mutation("power-moment-sign", "PowerBogie (FMU physics): yaw moment of a lateral element force, sign flipped",
              "cosim/physics/power_bogie.py", "            q[_MZ] += self.rx * f\n",
              "            q[_MZ] -= self.rx * f\n",
-             ("tests/reference/test_power_bogie_subsystem.py",)),
+             ("tests/reference/test_power_bogie_subsystem.py",),
+             ("tests/integration/test_bogie_bodies.py::test_power_bogie_fmu_is_the_global_equations_with_the_car_body_fixed",)),
 ]
 
 
@@ -104,7 +109,7 @@ def _run_tests(repo: Path, tests, timeout: float) -> dict:
     return {"failed": failed, "summary": summary, "code": code, "seconds": time.perf_counter() - t0}
 
 
-def mutate(repo: Path, m: Mutation, timeout: float) -> dict:
+def mutate(repo: Path, m: Mutation, timeout: float, integration: bool = False) -> dict:
     """Apply ``m`` in ``repo``, run its tests, restore the file; return the outcome."""
     path = repo / m.path
     original = path.read_text()
@@ -112,21 +117,22 @@ def mutate(repo: Path, m: Mutation, timeout: float) -> dict:
         return {"name": m.name, "error": f"{m.path}: the text to mutate occurs {original.count(m.old)} times"}
     path.write_text(original.replace(m.old, m.new))
     try:
-        res = _run_tests(repo, m.tests, timeout)
+        res = _run_tests(repo, m.tests + (m.integration if integration else ()), timeout)
     finally:
         path.write_text(original)
     return {"name": m.name, **res}
 
 
-def table(mutations, results) -> str:
+def table(mutations, results, integration: bool = False) -> str:
     """Markdown table: mutation, tests run, catching tests, time."""
     lines = ["| mutation | what | tests run | caught by | result | s |", "|---|---|---|---|---|---|"]
     for m, r in zip(mutations, results):
+        run = " ".join(m.tests + (m.integration if integration else ()))
         if "error" in r:
-            lines.append(f"| {m.name} | {m.what} | {' '.join(m.tests)} | - | {r['error']} | - |")
+            lines.append(f"| {m.name} | {m.what} | {run} | - | {r['error']} | - |")
             continue
         caught = "<br>".join(r["failed"]) or "**survived**"
-        lines.append(f"| {m.name} | {m.what} | {' '.join(m.tests)} | {caught} | {r['summary']} | {r['seconds']:.0f} |")
+        lines.append(f"| {m.name} | {m.what} | {run} | {caught} | {r['summary']} | {r['seconds']:.0f} |")
     return "\n".join(lines)
 
 
@@ -135,6 +141,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", action="append", help="run only this mutation (repeatable)")
     ap.add_argument("--timeout", type=float, default=900.0, help="seconds per mutation (default 900)")
     ap.add_argument("--list", action="store_true", help="list the mutations and exit")
+    ap.add_argument("--integration", action="store_true", help="also run each mutation's integration tests")
     a = ap.parse_args(argv)
     chosen = [m for m in MUTATIONS if not a.only or m.name in a.only]
     if a.list or not chosen:
@@ -144,10 +151,10 @@ def main(argv=None) -> int:
         repo = _copy_repo(Path(tmp))
         results = []
         for m in chosen:
-            results.append(mutate(repo, m, a.timeout))
+            results.append(mutate(repo, m, a.timeout, a.integration))
             print(f"{m.name}: {', '.join(results[-1].get('failed', [])) or results[-1].get('error', 'survived')}",
                   file=sys.stderr, flush=True)
-    print(table(chosen, results))
+    print(table(chosen, results, a.integration))
     return 0 if all(r.get("failed") for r in results) else 1
 
 
