@@ -99,7 +99,8 @@ def envelope_rate(t, y, t_from=1.0):
 @pytest.fixture(scope="module")
 def runs(p, ref):
     """Co-simulation and reference at 300 and 450 km/h, either side of the linear critical speed
-    (426 km/h at Table I's K_my; shared by the response tests)."""
+    (426 km/h by the eigenvalue search on the identified data, docs/assumptions.md; shared by the
+    response tests, which take the critical speed from the search, not from this note)."""
     labels = ["wheelset1.y", "frame.y", "motor1.y"]
     return {v: (cosimulate(p, ref, v * KMH, labels), reference_response(ref, v * KMH)) for v in (300, 450)}
 
