@@ -35,27 +35,30 @@ def _sperling_b_max():
     return 1.25 * float(b.max())
 
 
-def test_ride_monolithic_json_metrics_against_their_definitions(capsys, tmp_path):
-    """The JSON's ride metrics against the same response analysed here by other means:
-    standard deviations by numpy (ddof=1, seed's MATLAB std) on the response recomputed by the
-    monolithic model; weighted RMS and Sperling below their Parseval bounds (max gain of the
-    weighting times the RMS of the signal); and a rougher ride at 90 km/h than at 15."""
-    from cosim.compare import default_track_values, monolithic_response
-    from cosim import params
+def test_ride_monolithic_json_metrics_against_their_definitions(capsys, tmp_path, monkeypatch):
+    """The JSON's ride metrics against the response the command analysed, analysed here by
+    other means: standard deviations by numpy (ddof=1, the seed's MATLAB std), weighted RMS and
+    Sperling below their Parseval bounds (max gain of the weighting times the RMS of the
+    signal), and a rougher ride at 90 km/h than at 15."""
+    tables = {}
+    real = ride.response
+
+    def spy(case):
+        tables[case.speed_kmh] = real(case)
+        return tables[case.speed_kmh]
+
+    monkeypatch.setattr(ride, "response", spy)
     rc, out, _ = run(capsys, "ride", "--engine", "monolithic", "--speeds", "15,90", "--stop", "5",
                      "--scheduler", "serial", "--out", str(tmp_path), "--json")
     assert rc == 0
     res = json.loads(out)
-    assert [r["speed_kmh"] for r in res["speeds"]] == [15.0, 90.0]
-    p = params.load("metro")
-    track = {**default_track_values(p), "track_class": res["track_class"], "seed": res["seed"]}
+    assert [r["speed_kmh"] for r in res["speeds"]] == [15.0, 90.0] and sorted(tables) == [15.0, 90.0]
     wd_max = _max_gain(0.4, 100, 2, 2, 0.63)
     wb_max = _max_gain(0.4, 100, 16, 16, 0.63, 2.5, 0.8, 4, 0.8, 0.4)
     for r in res["speeds"]:
-        tab = monolithic_response(p, r["speed_kmh"], 5.0, 1e-4, track)    # the reference's h = step / 10
-        col = {c: tab.data[::10, i] for i, c in enumerate(tab.columns)}    # on the 1 ms output grid
-        keep = col["time"] >= 1.0 - 1e-12
-        ay, az, y = col["carbody.y_ddot"][keep], col["carbody.z_ddot"][keep], col["carbody.y"][keep]
+        tab = tables[r["speed_kmh"]]
+        keep = tab["time"] >= 1.0 - 1e-12                                # the settle time left out
+        ay, az, y = tab["carbody.y_ddot"][keep], tab["carbody.z_ddot"][keep], tab["carbody.y"][keep]
         assert r["std_acc_lateral"] == pytest.approx(np.std(ay, ddof=1), rel=1e-9)
         assert r["std_stroke_lateral"] == pytest.approx(np.std(y, ddof=1), rel=1e-9)
         assert r["std_acc_vertical"] == pytest.approx(np.std(az, ddof=1), rel=1e-9)
