@@ -32,7 +32,9 @@ IGNORE = shutil.ignore_patterns(".venv", ".git", "dist", "out", "__pycache__", "
 @dataclass(frozen=True)
 class Mutation:
     """One planted mistake: ``old`` -> ``new`` in ``path``; ``tests`` are pytest arguments,
-    ``integration`` more of them run only with ``--integration`` (they build the FMUs)."""
+    ``integration`` more of them run only with ``--integration`` (they build the FMUs);
+    ``alternatives`` are further (old, new) pairs for other versions of the file, the first
+    pair found exactly once is applied."""
 
     name: str
     what: str
@@ -41,6 +43,7 @@ class Mutation:
     new: str
     tests: tuple[str, ...]
     integration: tuple[str, ...] = ()
+    alternatives: tuple[tuple[str, str], ...] = ()
 
 
 MUTATIONS = [
@@ -65,7 +68,11 @@ MUTATIONS = [
     Mutation("unit-undeclared", "a connection with an undeclared unit on either end is accepted as any unit",
              "cosim/master/system.py", 'if (us or "1") != (ud or "1") and c.factor == 1.0:',
              "if us and ud and us != ud and c.factor == 1.0:",
-             ("tests/unit/test_master*.py",)),
+             ("tests/unit/test_master*.py",),
+             # the master's later unit rules (docs/master.md): an output without a unit is refused
+             alternatives=(('    if us is None:\n        raise ConfigurationError(f"{where}: unit mismatch: the start',
+                            '    if us is None:\n        return 1.0, 0.0\n    if us is None:\n'
+                            '        raise ConfigurationError(f"{where}: unit mismatch: the start'),)),
     Mutation("trailer-gyro-sign", "TrailerBogie (FMU physics): gyroscopic roll moment of the wheelsets, sign flipped",
              "cosim/physics/trailer_bogie.py", "F[w][i_phi] += h * qd[i_psi]", "F[w][i_phi] -= h * qd[i_psi]",
              ("tests/reference/test_metro_subsystems.py",),
@@ -113,9 +120,10 @@ def mutate(repo: Path, m: Mutation, timeout: float, integration: bool = False) -
     """Apply ``m`` in ``repo``, run its tests, restore the file; return the outcome."""
     path = repo / m.path
     original = path.read_text()
-    if original.count(m.old) != 1:
-        return {"name": m.name, "error": f"{m.path}: the text to mutate occurs {original.count(m.old)} times"}
-    path.write_text(original.replace(m.old, m.new))
+    pairs = [(old, new) for old, new in ((m.old, m.new), *m.alternatives) if original.count(old) == 1]
+    if not pairs:
+        return {"name": m.name, "error": f"{m.path}: no version of the text to mutate occurs exactly once"}
+    path.write_text(original.replace(*pairs[0]))
     try:
         res = _run_tests(repo, m.tests + (m.integration if integration else ()), timeout)
     finally:
