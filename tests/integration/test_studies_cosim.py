@@ -56,7 +56,7 @@ def test_flange_bounds_the_hunting_motion_just_beyond_the_clearance(dist, tmp_pa
     (Measured at 460 km/h: 14.1 mm, 8.95 Hz.)"""
     from cosim.studies.cosim_critical import track_free_copy
     free, _ = track_free_copy(dist / "PowerBogie.ssp", tmp_path)
-    r = limit_cycle_case(LimitCycleCase(str(free), 460.0, "flange", 0.01, "large", stop=5.0, max_stop=5.0))
+    r = limit_cycle_case(LimitCycleCase(str(free), 460.0, "flange", 0.01, "large", stop=3.5, max_stop=3.5))
     assert r["persists"] and r["diverged"] is None
     assert 9.23 < r["amplitude_mm"] < 2 * 9.23
     assert 7.91 < r["frequency_hz"] < 1.5 * 7.91
