@@ -109,18 +109,34 @@ def test_klingel_wavelength_of_a_free_wheelset(model):
     assert got == pytest.approx(corrected, rel=0.003)
     # and the kinematic wavelength does not depend on the speed
     assert _free_wheelset_wavelength(p, 3.0) == pytest.approx(got, rel=0.002)
+    # rigid-contact limit without spin creep: the roll-rate term (1.4 %) resolved 700 times over
+    # (what is left above, -0.16 %, is the rails' elasticity)
+    rigid = p.with_values({"f12": 0.0, "f22": 0.0, "K_rz": p.K_rz * 1e4})
+    assert _free_wheelset_wavelength(rigid, 1.0) == pytest.approx(corrected, rel=2e-5)
 
 
-def test_gravitational_stiffness_of_the_wheelset_on_rails(model):
-    """Rigid-contact limit, quasi-static: with bounce and roll free to settle on the rails
-    the lateral restoring stiffness is 2 W lambda / a, because the centre of a coned wheelset
-    on knife-edge rails rises by lambda y^2 / a (geometry, independent of the matrices)."""
-    p = model.p.with_values({"f12": 0.0, "K_rz": model.p.K_rz * 1e4})  # no spin creep; stiff rails
+@pytest.mark.parametrize("lam", [0.05, 0.3])
+def test_gravitational_stiffness_of_the_wheelset_on_rails(model, lam):
+    """Rigid-contact limit, quasi-static: with bounce and roll free to settle on the rails,
+    the lateral restoring stiffness is W d^2 z / dy^2 of the wheelset centre's rise.
+
+    The rise follows from the penetration functions of docs/metro_model.md ("normal contact"),
+    not from the matrices: delta_L = lam y - z - a phi + phi y + lam phi z + (lam a / 2) phi^2
+    and its mirror image delta_R; delta_L = delta_R = 0 gives phi = lam y / a + O(y^3) and
+    z = phi y + (lam a / 2) phi^2 = (lam / a) (1 + lam^2 / 2) y^2, so k = 2 W lam / a (1 + lam^2 / 2).
+    The lam^2 / 2 part is the preload term W lam a of the roll row: dropping it moves k by
+    lam^2 / 2 (0.125 % at the metro's 0.05, 4.5 % at 0.3), flipping its sign by twice that.
+    Rails 1e7 times stiffer make the elastic correction W / (4 K_rz a lam) < 1e-6; the tolerance
+    (2e-5) is below a fiftieth of the term's smallest effect.
+    """
+    p = model.p.with_values({"f12": 0.0, "K_rz": model.p.K_rz * 1e7, "lambda": lam})  # no spin creep
     Kc, _, _, _ = contact_matrices(p, 20.0)
     Kn = Kc[:3, :3]
     k_eff = Kn[0, 0] - Kn[0, 1:] @ np.linalg.solve(Kn[1:, 1:], Kn[1:, 0])
     W = wheelset_load(p)
-    assert k_eff == pytest.approx(2 * W * p["lambda"] / p.a, rel=0.005)
+    k_geometry = 2 * W * lam / p.a * (1 + lam**2 / 2)
+    assert k_eff == pytest.approx(k_geometry, rel=2e-5)
+    assert abs(k_eff - 2 * W * lam / p.a) > 50 * 2e-5 * k_geometry   # the term is resolved
 
 
 def test_gyroscopic_coupling_is_skew_and_proportional_to_speed(model):
@@ -181,4 +197,24 @@ def test_critical_speed_brackets_a_zero_crossing(model):
     cs = st.critical_speed(model, 5, 600)
     assert cs.speed_kmh is not None
     assert st.max_real_part(model, (cs.speed_kmh - 0.1) * KMH) < 0 < st.max_real_part(model, (cs.speed_kmh + 0.1) * KMH)
-    assert cs.wavelength_m == pytest.approx(cs.speed_kmh * KMH / cs.mode.frequency_hz)
+
+
+def test_hunting_wavelength_is_the_spatial_period_of_a_simulated_hunting_motion(model):
+    """The critical mode's wavelength against the distance the vehicle runs per cycle of a
+    time-domain hunting motion (exact linear response from an offset of wheelset 1, zero
+    crossings of wheelset1.y), and between the two classic bounds: Klingel's free wheelset
+    2 pi sqrt(r0 a / lambda) and the rigid bogie's L_w sqrt(1 + (l_p / a)^2) (Wickens)."""
+    cs = st.critical_speed(model, 5, 600)
+    V = cs.speed_kmh * KMH
+    h, n = 1e-3, 2000
+    x0 = np.zeros(model.n_states)
+    x0[model.labels.index("wheelset1.y")] = 1e-3
+    y = simulate(model, V, h, n, x0=x0)["wheelset1.y"][n // 2:]       # after the fast transients
+    down = np.flatnonzero((y[:-1] > 0) & (y[1:] <= 0))
+    t = (down + y[down] / (y[down] - y[down + 1])) * h                   # interpolated crossings
+    period = np.mean(np.diff(t))
+    assert len(down) >= 4
+    assert cs.wavelength_m == pytest.approx(V * period, rel=0.01)
+    p = model.p
+    klingel = 2 * np.pi * np.sqrt(p.r0 * p.a / p["lambda"])
+    assert klingel < cs.wavelength_m < klingel * np.sqrt(1 + (p.l_p / p.a) ** 2)
