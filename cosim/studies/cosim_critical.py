@@ -38,9 +38,9 @@ import ctypes
 import glob
 import math
 import os
+import shutil
 import tempfile
 import time
-import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -230,26 +230,30 @@ def growth_rate(table, transient_s: float = 1.0, fs: float = 100.0, channels=Non
 def track_free_copy(ssp: Path, out_dir: Path) -> tuple[Path, list[str]]:
     """The system without its track component(s) (perfect rails), or ``ssp`` itself if it has none.
 
-    The copy (a ``SystemStructure.ssd`` in ``out_dir`` whose FMU and parameter file references
-    point back at the originals) keeps every other component, connection and parameter
-    binding of ``ssp``; the rail inputs the track fed stay at their start value 0.
+    The copy (``out_dir/extracted/<name>_no_track.ssd``, next to a copy of the system's FMUs and
+    parameter files, its references unchanged) keeps every other component, connection and
+    parameter binding of ``ssp``; the rail inputs the track fed stay at their start value 0.
     Returns (path of the copy, removed instances).
     """
     from lxml import etree
     from cosim.fmi.ssp import SSD, SSD_FILE, SSV
     ssp, out_dir = Path(ssp), Path(out_dir)
-    if ssp.is_dir():
-        ssd, base = ssp / SSD_FILE, ssp
-    elif ssp.suffix == ".ssd":
-        ssd, base = ssp, ssp.parent
+    # The copy lives next to the FMUs it names, so that its sources stay relative paths inside
+    # its own folder (the SSP reader refuses sources outside it): an archive is unpacked into
+    # out_dir, a folder or .ssd is copied there.
+    base = out_dir / "extracted"
+    if ssp.is_dir() or ssp.suffix == ".ssd":
+        src = ssp if ssp.is_dir() else ssp.parent
+        shutil.copytree(src, base, dirs_exist_ok=True)
     else:
-        base = out_dir / "extracted"
+        from cosim.master.archive import ArchiveError, extract
         try:
-            with zipfile.ZipFile(ssp) as zf:
-                zf.extractall(base)
-        except zipfile.BadZipFile:
-            raise ConfigurationError(f"{ssp}: not a zip archive (an .ssp must be one)") from None
-        ssd = base / SSD_FILE
+            unpacked = extract(ssp, prefix="cosim-critical-")
+        except ArchiveError as exc:
+            raise ConfigurationError(f"{ssp}: cannot unpack ({exc}; an .ssp must be a zip archive)") from None
+        with unpacked:
+            shutil.copytree(unpacked.path, base, dirs_exist_ok=True)
+    ssd = base / (ssp.name if ssp.suffix == ".ssd" else SSD_FILE)
     if not ssd.exists():
         raise ConfigurationError(f"{ssp}: no {SSD_FILE} inside")
     try:
@@ -268,14 +272,9 @@ def track_free_copy(ssp: Path, out_dir: Path) -> tuple[Path, list[str]]:
     for conn in list(root.iter(f"{{{SSD}}}Connection")):
         if conn.get("startElement") in removed or conn.get("endElement") in removed:
             conn.getparent().remove(conn)
-    for tag in ("Component", "ParameterBinding"):
-        for el in root.iter(f"{{{SSD}}}{tag}"):
-            if el.get("source"):
-                el.set("source", str((base / el.get("source")).resolve()))
-    folder = out_dir / f"{ssp.stem}_no_track"
-    folder.mkdir(parents=True, exist_ok=True)
-    tree.write(str(folder / SSD_FILE), xml_declaration=True, encoding="UTF-8")
-    return folder, removed
+    copy = base / f"{ssp.stem}_no_track.ssd"      # sources unchanged: relative to base
+    tree.write(str(copy), xml_declaration=True, encoding="UTF-8")
+    return copy, removed
 
 
 # ---- search ----------------------------------------------------------------------------

@@ -131,8 +131,17 @@ def test_archives_beyond_the_limit_are_refused_before_extraction(dist, bomb_fmu,
 
 
 def test_built_archives_have_normal_permissions(dist):
+    import sys
+    sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+    try:
+        import build_fmus
+    finally:
+        sys.path.pop(0)
     built = list(dist.glob("*.fmu")) + list(dist.glob("*.ssp")) + list(dist.glob("vehicles/*.fmu"))
-    assert len(built) == 11
+    # every component FMU, both SSPs and both vehicle FMUs
+    assert sorted(f.name for f in built) == sorted([f"{n}.fmu" for n in build_fmus.FMUS]
+                                                   + ["MetroVehicle.ssp", "PowerBogie.ssp"]
+                                                   + ["MetroVehicle.fmu", "PowerBogie.fmu"])
     assert {f.name: oct(f.stat().st_mode & 0o777) for f in built} == {f.name: "0o644" for f in built}
 
 

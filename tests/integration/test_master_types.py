@@ -203,7 +203,7 @@ def test_boolean_and_integer_bindings_are_typed(fmus, tmp_path):
     ('<ssv:Boolean value="true"/>', '<ssv:String value="false"/>',
      r"counter\.enabled = 'false' \(str\) does not fit the Boolean"),
     ('<ssv:Real value="10.0"', '<ssv:Boolean value="true"', r"counter\.rate = True \(bool\) does not fit the Real"),
-    ('<ssv:Boolean value="true"/>', '<ssv:Boolean value="yes"/>', r"parameter 'enabled': Boolean value 'yes'"),
+    ('<ssv:Boolean value="true"/>', '<ssv:Boolean value="yes"/>', r"parameter 'enabled' <Boolean>: value='yes' is invalid"),
 ])
 def test_mistyped_ssv_bindings_are_refused_naming_the_variable(fmus, tmp_path, old, new, match):
     ssp = _rewrite_ssd(_ssp(fmus, tmp_path / "bad.ssp"), old, new)
@@ -263,10 +263,11 @@ def test_rail_cosim_run_on_a_system_that_is_not_a_vehicle(fmus, tmp_path, capsys
     assert Path(summary["plot"]).name == "outputs.png" and Path(summary["plot"]).stat().st_size > 0
     assert summary["steps"] == 50
     capsys.readouterr()
-    # the adaptive controller's counts are in the summary and in the CSV header
+    # the adaptive controller's counts are in the summary
     assert main(["run", str(ssp), "--stop", "0.2", "--step", "0.01", "--algorithm", "adaptive",
                  "--out", str(out / "adaptive"), "--json"]) == 0
     summary = json.loads((out / "adaptive" / "summary.json").read_text())
     assert summary["accepted"] > 0 and summary["rejected"] >= 0 and "min_steps" in summary
-    assert Table.from_csv(out / "adaptive" / "results.csv").meta["accepted"] == str(summary["accepted"])
+    # results.csv is plain CSV (a header row, then numbers): the counts are not in it
+    assert (out / "adaptive" / "results.csv").read_text().splitlines()[0].startswith("time,")
     capsys.readouterr()

@@ -98,7 +98,7 @@ def test_fmpy_libcosim_and_our_master_agree_on_the_metro(dist):
         x = fmpy_rows[fmpy_name][:STEPS]          # labelled t, holds t + h
         assert np.abs(x - emulated[name][1:]).max() <= 1e-12 * np.abs(x).max(), name
         figures[name] = _nrmse(x, ours[name][1:])
-    # against our default initialisation the difference is that first step's, a few per cent
-    # at most over 0.3 s (docs: README "FMUs and systems")
-    assert max(figures.values()) < 0.05, figures
-    assert min(figures.values()) > 1e-6, figures   # and it is real: the schemes do differ
+    # against our default initialisation the only difference is that first step's inputs; the
+    # track now starts from rest (docs/results.md sec. 3), so every input is 0 at t = 0 either
+    # way and FMPy's runner agrees with ours to round-off (docs: README "FMUs and systems")
+    assert max(figures.values()) < 1e-9, figures

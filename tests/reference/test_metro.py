@@ -111,8 +111,16 @@ def test_klingel_wavelength_of_a_free_wheelset(model):
     assert _free_wheelset_wavelength(p, 3.0) == pytest.approx(got, rel=0.002)
     # rigid-contact limit without spin creep: the roll-rate term (1.4 %) resolved 700 times over
     # (what is left above, -0.16 %, is the rails' elasticity)
-    rigid = p.with_values({"f12": 0.0, "f22": 0.0, "K_rz": p.K_rz * 1e4})
+    rigid = _beyond_bounds(p.with_values({"f12": 0.0, "f22": 0.0}), K_rz=p.K_rz * 1e4)
     assert _free_wheelset_wavelength(rigid, 1.0) == pytest.approx(corrected, rel=2e-5)
+
+
+def _beyond_bounds(p, **values):
+    """``p`` with values past their kind's plausible upper bound (cosim.params.KINDS refuses a
+    rail stiffness above 1e10 N/m from users): the rigid-rail limit of an analytic test only."""
+    from dataclasses import replace
+    recs = {r.name: replace(r, value=values[r.name]) if r.name in values else r for r in p.records()}
+    return params.ParameterSet(p.vehicle, p.origin, recs)
 
 
 @pytest.mark.parametrize("lam", [0.05, 0.3])
@@ -129,7 +137,7 @@ def test_gravitational_stiffness_of_the_wheelset_on_rails(model, lam):
     Rails 1e7 times stiffer make the elastic correction W / (4 K_rz a lam) < 1e-6; the tolerance
     (2e-5) is below a fiftieth of the term's smallest effect.
     """
-    p = model.p.with_values({"f12": 0.0, "K_rz": model.p.K_rz * 1e7, "lambda": lam})  # no spin creep
+    p = _beyond_bounds(model.p.with_values({"f12": 0.0, "lambda": lam}), K_rz=model.p.K_rz * 1e7)  # no spin creep
     Kc, _, _, _ = contact_matrices(p, 20.0)
     Kn = Kc[:3, :3]
     k_eff = Kn[0, 0] - Kn[0, 1:] @ np.linalg.solve(Kn[1:, 1:], Kn[1:, 0])
