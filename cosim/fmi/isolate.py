@@ -85,6 +85,7 @@ if not globals().get("_GUARDED"):
     globals()["_GUARDED"] = True
     globals()["_LOCK"] = threading.Lock()
     globals()["_LIVE"] = {{}}   # private module name -> [slave class, live instances]
+    globals()["_PENDING"] = []   # names whose instances died, not yet accounted for
 
 
 def _folder(resources):
@@ -97,6 +98,8 @@ def _folder(resources):
 def _load(folder):
     name = ROOT + "_" + hashlib.sha256(str(folder.resolve()).encode()).hexdigest()[:12]
     with _LOCK:
+        while _PENDING:
+            _account(_PENDING.pop())
         entry = _LIVE.get(name)
         if entry is None:
             init = folder / ROOT / "__init__.py"
@@ -121,13 +124,18 @@ def _forget(name):
 
 
 def _release(name):
-    with _LOCK:
-        entry = _LIVE.get(name)
-        if entry is not None:
-            entry[1] -= 1
-            if entry[1] <= 0:
-                del _LIVE[name]
-                _forget(name)
+    # A finalizer: it runs inside garbage collection, wherever that happens (also inside _load
+    # with _LOCK held): no lock and no work here, _load accounts for it next time.
+    _PENDING.append(name)
+
+
+def _account(name):
+    entry = _LIVE.get(name)
+    if entry is not None:
+        entry[1] -= 1
+        if entry[1] <= 0:
+            del _LIVE[name]
+            _forget(name)
 
 
 class Fmi2Slave:
