@@ -42,15 +42,19 @@ def _psets(levels):
 
 
 def _relative_effects(speed_kmh, levels):
-    """Main effects of the three factors on (std acc, std stroke), relative to the mean response."""
+    """Main effects of the three factors on (std acc, std stroke), relative to the mean response,
+    over the statistics window of ``rail-cosim doe`` (the ride's: from the later of the 1 s settle
+    time and the end of the track's fade-in, 2.4 s at 15 km/h, to the stop time)."""
     V, n = speed_kmh / 3.6, int(round(STOP / H))
     p = params.load("metro")
     track = track_from_parameters({**default_track_values(p), "track_class": 5, "seed": 1, "V": V})
     rails = track.rails_at_times(np.arange(n + 1) * H + H / 2)          # as cosim.compare.monolithic_response
+    start, stop = ride.RideCase(speed_kmh, engine="monolithic", ssp=None, stop=STOP).window()
+    assert stop == STOP
     disp, rate = rails[:, :, [0, 1]].reshape(n + 1, -1), rails[:, :, [2, 3]].reshape(n + 1, -1)
     acc, stroke = [], []
     for pset in _psets(levels):
-        m = ride.metrics(simulate(build_model(pset), V, H, n, rail=disp, rail_rate=rate), 1.0)
+        m = ride.metrics(simulate(build_model(pset), V, H, n, rail=disp, rail_rate=rate), start)
         acc.append(m["std_acc_lateral"])
         stroke.append(m["std_stroke_lateral"])
     rel = lambda y: dict(zip(doe.SEED001_FACTORS, np.asarray(doe.main_effects(SIGNS, y)) / np.mean(y)))
@@ -70,22 +74,29 @@ def test_seed_table3_itself_has_the_claimed_signs():
 
 
 def test_15_kmh_default_levels_signs():
-    """15 km/h, default levels: every test linearly stable. Acceleration: K_sy (+49 %) and K_cpy
-    (+22 %) > 0 as the seed; C_sy's effect is below 2 % of the mean (measured +0.9 %): the seed's
-    sign is not resolved on 42 m of track (DISAGREE in strength: seed +0.039 m/s^2 of 0.29).
-    Stroke: all three < 0 as the seed (-0.5, -1.5, -1.0 %)."""
+    """15 km/h, default levels: every test linearly stable, and every sign as the seed's.
+    Acceleration: C_sy (+6.4 %), K_sy (+41 %) and K_cpy (+18 %) > 0 (+0.00119, +0.00769,
+    +0.00344 m/s^2, docs/results.md 1.5). At 15 km/h the excitation (kinematic 0.26 Hz, track
+    up to 2.8 Hz) lies below the car body's lateral and yaw modes, where a stronger damper
+    transmits more force. Before the track's 10 m fade-in the rails started with a step at
+    t = 0: its free car-body transient, which a stronger damper cuts short, lasted into the
+    analysed window and cancelled that trend (C_sy +0.9 % from 1 s, -0.05 % from 2.4 s, measured
+    with fade_in = 0), so the sign was unresolved. With the fade-in it is +6.2 % from 1 s and
+    +6.4 % over the ride's window (from 2.4 s): resolved, weaker than the seed's (+0.039 of
+    0.29 m/s^2, 13 %).
+    Stroke: all three < 0 as the seed (-1.3, -2.2, -1.3 %)."""
     lv = _levels(doe.DEFAULT_LOW, doe.DEFAULT_HIGH)
     assert _unstable(15.0, lv) == []
     acc, stroke = _relative_effects(15.0, lv)
     assert acc["K_sy"] > 0.10 and acc["K_cpy"] > 0.10
-    assert abs(acc["C_sy"]) < 0.02                               # DISAGREE (weak), docs/studies.md
+    assert 0.03 < acc["C_sy"] < acc["K_cpy"]                     # as the seed, docs/results.md 1.5
     assert all(stroke[n] < 0 for n in doe.SEED001_FACTORS)
 
 
 def test_90_kmh_stable_levels_signs():
     """90 km/h: the default levels make tests -+- (marginal) and -++ unstable, so the stable
-    design x0.8 / x1.25 is used. Acceleration: all three > 0 as the seed (+0.9, +25, +13 %).
-    Stroke: C_sy < 0 as the seed (-3.6 %); K_sy (+5.0 %) and K_cpy (+2.6 %) > 0: DISAGREE with
+    design x0.8 / x1.25 is used. Acceleration: all three > 0 as the seed (+1.5, +25, +13 %).
+    Stroke: C_sy < 0 as the seed (-3.3 %); K_sy (+4.8 %) and K_cpy (+2.5 %) > 0: DISAGREE with
     the seed (a stiffer secondary carries more of the bogie's lateral motion into the body at
     this speed), docs/studies.md."""
     assert "-++" in _unstable(90.0, _levels(doe.DEFAULT_LOW, doe.DEFAULT_HIGH))

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from cosim import cli
+from cosim.physics.track import FADE_IN_M
 from cosim.studies import ride
 
 
@@ -39,7 +40,8 @@ def test_ride_monolithic_json_metrics_against_their_definitions(capsys, tmp_path
     """The JSON's ride metrics against the response the command analysed, analysed here by
     other means: standard deviations by numpy (ddof=1, the seed's MATLAB std), weighted RMS and
     Sperling below their Parseval bounds (max gain of the weighting times the RMS of the
-    signal), and a rougher ride at 90 km/h than at 15."""
+    signal), and a rougher ride at 90 km/h than at 15. All over the statistics window the JSON
+    reports (``statistics_window_s``: after the settle time and the track's fade-in)."""
     tables = {}
     real = ride.response
 
@@ -57,7 +59,12 @@ def test_ride_monolithic_json_metrics_against_their_definitions(capsys, tmp_path
     wb_max = _max_gain(0.4, 100, 16, 16, 0.63, 2.5, 0.8, 4, 0.8, 0.4)
     for r in res["speeds"]:
         tab = tables[r["speed_kmh"]]
-        keep = tab["time"] >= 1.0 - 1e-12                                # the settle time left out
+        # the window the command reports: from the later of the 1 s settle time and the end of
+        # the track's fade-in (10 m: 2.4 s at 15 km/h, 0.4 s at 90) to the stop time
+        start, stop = r["statistics_window_s"]
+        assert start == pytest.approx(max(1.0, FADE_IN_M / (r["speed_kmh"] / 3.6))) and stop == pytest.approx(6.5)
+        t = tab["time"]
+        keep = (t >= start - 1e-12) & (t <= stop + 1e-12)
         ay, az, y = tab["carbody.y_ddot"][keep], tab["carbody.z_ddot"][keep], tab["carbody.y"][keep]
         assert r["std_acc_lateral"] == pytest.approx(np.std(ay, ddof=1), rel=1e-9)
         assert r["std_stroke_lateral"] == pytest.approx(np.std(y, ddof=1), rel=1e-9)

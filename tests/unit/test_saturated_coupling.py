@@ -5,20 +5,28 @@ exchanging the same data at the same points as the Jacobi master) at 15 km/h on 
 track, where the creep forces are stiffest (h 2 f11/(V m_w) = 4.6 at 1 ms). The reference
 is the same system at 0.1 ms (measured: within 0.01 % of 0.05 ms, docs/coupling.md).
 
-* With the true (tangent) Jacobian the saturated law falls into a step-period oscillation:
-  most of the wheelset yaw-rate content is above 100 Hz and the lateral creepage is 70 x
-  too large (the failure this scheme fixes).
+* With the true (tangent) Jacobian the saturated law falls into a step-period oscillation
+  once a kick drives the creep forces into saturation: most of the wheelset yaw-rate content
+  is above 100 Hz and the lateral creepage is hundreds of times too large (the failure this
+  scheme fixes). The kick is the track starting with a step at t = 0 (``fade_in = 0``, the
+  setup of docs/coupling.md's table before the track's 10 m fade-in): with the fade-in the
+  creepages stay below saturation and the tangent runs clean (hf 3e-4, measured), and a 12 mm
+  offset alone does not saturate the creep forces either (hf 3e-4, max lateral creepage 1e-3).
+  The secant Jacobian in that same kicked start does not cycle.
 * With the secant Jacobian our saturated law and a user's cubic law written from the
   template stay within 2 % of the fine run on std(carbody.y_ddot), max |wheelset y| and the
   creepage statistics, with less than 1e-3 of the yaw-rate RMS above 100 Hz.
 """
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
 from cosim import params
 from cosim.physics.contact import Saturated, contact_params_metro
+from cosim.physics.track import RailStream
 
 from coupling_metrics import relative_differences, statistics
 from metro_jacobi import JacobiMetro, TangentLawContact, TemplateContact, law_contacts
@@ -48,11 +56,16 @@ def _contacts(kind, folder):
 _RUNS = {}
 
 
-def _run(kind, h, folder, offset=0.0):
-    """Statistics of one run (cached: the fine references serve several tests)."""
-    key = (kind, h, offset)
+def _run(kind, h, folder, offset=0.0, fade_in=None):
+    """Statistics of one run (cached: the fine references serve several tests). ``fade_in``
+    (m): the track's fade-in distance if not the default, 0 for a step at t = 0 (a kick)."""
+    key = (kind, h, offset, fade_in)
     if key not in _RUNS:
         metro = JacobiMetro(V, h, _contacts(kind, folder), track_class=5, seed=1, offset=offset)
+        if fade_in is not None:                   # the same realisation, another taper
+            track = copy.copy(metro.stream.track)
+            track.fade_in = float(fade_in)
+            metro.stream = RailStream(track, 0.0)
         _RUNS[key] = statistics(V, *metro.run(STOP, every=int(round(1e-3 / h))), T_FROM)
     return _RUNS[key]
 
@@ -76,9 +89,21 @@ def test_secant_slope_is_the_chord_and_the_tangent_vanishes_at_saturation():
 
 
 def test_tangent_jacobian_falls_into_a_step_period_cycle(user_folder):
-    tangent, fine = _run("tangent", 1e-3, user_folder), _run("saturated", 1e-4, user_folder)
+    """Track starting with a step (``fade_in = 0``): the kick saturates the creep forces, and
+    the tangent scheme locks into the cycle (measured: hf 0.94, std lateral creepage 6.4e-3 vs
+    9.5e-6 at 0.1 ms, max 1.4e-2)."""
+    tangent, fine = _run("tangent", 1e-3, user_folder, fade_in=0.0), _run("saturated", 1e-4, user_folder, fade_in=0.0)
     assert tangent["hf_psi_dot"] > 0.5
     assert tangent["std_xi_lat"] > 10 * fine["std_xi_lat"]
+
+
+def test_secant_jacobian_does_not_cycle_after_the_same_kick(user_folder):
+    """The same kicked start with the secant Jacobian (our saturated law): no cycle, within 2 %
+    of the 0.1 ms run (measured: hf 2.9e-4, std(carbody.y_ddot) +0.9 %, the rest < 0.4 %)."""
+    coarse, fine = _run("saturated", 1e-3, user_folder, fade_in=0.0), _run("saturated", 1e-4, user_folder, fade_in=0.0)
+    diff = relative_differences(coarse, fine)
+    assert max(diff.values()) < 0.02, diff
+    assert coarse["hf_psi_dot"] < HF_LEVEL and fine["hf_psi_dot"] < HF_LEVEL
 
 
 @pytest.mark.parametrize("kind", ["saturated", "cubic"])
