@@ -123,6 +123,9 @@ def test_our_master_fmpy_and_libcosim_interleaved(dist):
     assert res["cosim_before"] is None
     assert inter["fmpy_same"] and inter["libcosim_same"] and inter["master_same"]
     import cosim
-    assert inter["host_cosim"] == cosim.__file__ == res["host"]["cosim"]
+    # the host's own cosim (the source tree or the installed copy, whichever its path finds
+    # first) is the same before and after the FMUs, and never an FMU's extraction
+    assert inter["host_cosim"] == res["host"]["cosim"]
+    assert "resources" not in Path(inter["host_cosim"]).parts and "_railcosim_" not in inter["host_cosim"]
     assert inter["scale"] > 0 and inter["master_vs_libcosim"] <= 1e-12 * inter["scale"]
     assert res["host"]["resources_on_path"] == []
