@@ -6,7 +6,7 @@ from pathlib import Path
 from cosim import params as _params
 from cosim.fmi.ssp import write_ssp
 from cosim.fmi.vehicle_slaves import CONTACT_FIELDS, LAW_FIELDS
-from cosim.systems import CONTACT_FMU, car_instance, coupler_instance, metro_topology, power_bogie_topology, train_topology
+from cosim.systems import car_instance, coupler_instance, metro_topology, power_bogie_topology, train_topology
 
 V_METRO = 90 / 3.6       # m/s, default speed bound in the SSP (the runner overrides it)
 V_POWER = 200 / 3.6

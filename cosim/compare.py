@@ -16,7 +16,6 @@ NRMSE(signal) = RMS(co-simulation - monolithic) / RMS(monolithic) over the whole
 from __future__ import annotations
 
 import importlib.util
-import json
 import sys
 from pathlib import Path
 

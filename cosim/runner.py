@@ -200,7 +200,6 @@ def parameter_bindings(desc, overrides: dict) -> dict:
     computes them (so derived values follow: contact loads from masses, creep coefficients
     ...), and only values that differ from the unmodified set's are returned.
     """
-    from cosim import params as _params
     from cosim.build_systems import metro_bindings, power_bogie_bindings
     vehicle = vehicle_of(desc)
     base = bound_parameters(desc, vehicle)   # the SSP's own set (it may be a variant)

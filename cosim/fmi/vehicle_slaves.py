@@ -218,7 +218,7 @@ class ContactSlave(VehicleSlave):
         self.affine = None
 
     def setup(self):
-        from cosim.physics.contact import make_law, ContactParams
+        from cosim.physics.contact import make_law
         values = {}
         for fld in LAW_FIELDS[self.LAW]:
             name, unit, _ = CONTACT_FIELDS[fld]

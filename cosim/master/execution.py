@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.errors import ConfigurationError, DivergenceError, Interrupted, SimulationError
+from cosim.errors import ConfigurationError, DivergenceError, Interrupted
 from cosim.master.algorithms import Algorithm, Jacobi, ticks
 from cosim.results import Table
 

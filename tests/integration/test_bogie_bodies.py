@@ -10,14 +10,13 @@ a sign or lever wrong in one body equation of an FMU shows up here, at body leve
 from __future__ import annotations
 
 import numpy as np
-import pytest
 from fmpy import read_model_description, simulate_fmu
 from scipy.integrate import solve_ivp
 
 from cosim import params
 from cosim.fmi import contract as c
-from cosim.reference import build_model
 from cosim.reference.metro import MetroModel, contact_matrices
+from fmu_helpers import signal
 
 H, STOP = 1e-3, 0.4
 Q8 = c.with_rates(c.WHEELSET_Q)
@@ -36,12 +35,6 @@ def car_motion(t):
     return A * (1 - np.cos(w * t)), A * w * np.sin(w * t), A * w**2 * np.cos(w * t)
 
 
-def signal(t, columns: dict):
-    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in columns])
-    sig["time"] = t
-    for n, v in columns.items():
-        sig[n] = np.broadcast_to(v, t.shape)
-    return sig
 
 
 def contact_inputs(J):

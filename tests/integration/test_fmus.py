@@ -28,6 +28,7 @@ from cosim.physics.power_bogie import PowerBogie
 from cosim.physics.track import track_from_parameters
 from cosim.physics.trailer_bogie import TrailerBogie
 from cosim.reference.metro import contact_matrices, wheelset_load
+from fmu_helpers import signal
 
 CONTACTS = ["KalkerContact", "FlangeContact", "SaturatedContact"]
 BODIES = ["CarBody", "TrailerBogie", "PowerBogie"]
@@ -60,13 +61,6 @@ def parameter_starts(md) -> dict:
             for v in md.modelVariables if v.causality == "parameter"}
 
 
-def signal(t, columns: dict):
-    """FMPy input signal: structured array with 'time' and one column per input."""
-    sig = np.zeros(len(t), dtype=[("time", float)] + [(n, float) for n in columns])
-    sig["time"] = t
-    for n, v in columns.items():
-        sig[n] = np.broadcast_to(v, t.shape)
-    return sig
 
 
 def run(dist, name, columns=None, stop=0.05, start_values=None):

@@ -1,6 +1,5 @@
 """The generic master on real FMUs built here (not ours, not trains): a two-mass oscillator
 split across two FMUs against its analytic solution under every algorithm, and failures."""
-import textwrap
 import zipfile
 
 import numpy as np
@@ -8,10 +7,10 @@ import pytest
 import scipy.linalg
 
 from cosim.errors import ConfigurationError, DivergenceError, SimulationError
-from cosim.fmi.build import build_fmu
 from cosim.fmi.ssp import write_ssp
 from cosim.master import Execution, GaussSeidel, Jacobi, StepDoubling, load_system
 from cosim.results import Table
+from fmu_helpers import build_sources
 
 M1, M2, K1, K12, C12, X0 = 1.0, 2.0, 400.0, 100.0, 0.5, 0.01
 
@@ -105,16 +104,7 @@ SOURCES = {
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    src = tmp_path_factory.mktemp("twomass_src")
-    out = tmp_path_factory.mktemp("twomass_fmu")
-    import cosim
-    from pathlib import Path
-    paths = {}
-    for name, code in SOURCES.items():
-        f = src / f"{name}.py"
-        f.write_text(textwrap.dedent(code))
-        paths[name] = build_fmu(f, out, bundle=[Path(cosim.__file__).parent])
-    return paths
+    return build_sources(tmp_path_factory, SOURCES, "twomass")
 
 
 def _ssp(fmus, path, params=None, conns=None):

@@ -10,21 +10,19 @@ A bouncing ball (events at communication points) checks the step controller, and
 from __future__ import annotations
 
 import json
-import textwrap
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fmpy import simulate_fmu
 
-import cosim
 from cosim.cli import main
 from cosim.errors import ConfigurationError
-from cosim.fmi.build import build_fmu
 from cosim.fmi.ssp import write_ssp
 from cosim.master import Execution, GaussSeidel, Jacobi, StepDoubling, load_system
 from cosim.master.ssp import SSPError
 from test_master_fmus import _rewrite_ssd  # the SSD edit the other master tests use
+from fmu_helpers import build_sources
 
 RATE, PREFIX, H, STOP = 10.0, "n=", 0.01, 1.0
 
@@ -136,13 +134,7 @@ SINK_RECORD = ["n_echo", "flag_echo", "text_echo", "r_echo"]
 
 @pytest.fixture(scope="module")
 def fmus(tmp_path_factory):
-    src, out = tmp_path_factory.mktemp("types_src"), tmp_path_factory.mktemp("types_fmu")
-    paths = {}
-    for name, code in SOURCES.items():
-        f = src / f"{name}.py"
-        f.write_text(textwrap.dedent(code))
-        paths[name] = build_fmu(f, out, bundle=[Path(cosim.__file__).parent])
-    return paths
+    return build_sources(tmp_path_factory, SOURCES, "types")
 
 
 def _ssp(fmus, path, params=None):
