@@ -612,7 +612,7 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("doe", help="two-level full-factorial DOE of ride responses (seed 001 Table 3, Fig. 6)")
     _ride_opts(p, "out/doe")
     p.add_argument("--factors", default="C_sy,K_sy,K_cpy", help="parameter names (default C_sy,K_sy,K_cpy)")
-    p.add_argument("--levels", help="NAME=LOW:HIGH,... in SI units (default: half and twice the set's value)")
+    p.add_argument("--levels", help="NAME=LOW:HIGH,... in SI units (default: 0.9 and 1.1 x the set's value)")
     p.set_defaults(func=cmd_doe)
 
     p = sub.add_parser("nonlinear-critical", help="nonlinear critical speed and bifurcation diagram by co-simulation")

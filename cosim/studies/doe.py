@@ -11,8 +11,12 @@ mean over the tests with it low (two-level factorial analysis, e.g. Montgomery, 
 Analysis of Experiments*, ch. 6); it is also given relative to the mean response.
 
 Default levels: seed 001 does not print its low/high values (Table 3 shows only signs), so
-the default is half and twice the parameter set's value (a factor 4 around Table 4's value,
-symmetric on a log scale); ``levels`` overrides them per factor (docs/results.md).
+the default is a local design, 10 % below and above the parameter set's value. Wider designs
+leave the region where the vehicle is linearly stable: at Table 4's values the car body yaw
+mode has 1.7 % damping at 50 km/h (low-speed car body hunting near the wheelsets' kinematic
+frequency), and a symmetric design of +-15 % already has an unstable test (-++), whose response
+grows and whose standard deviation is no ride statistic (docs/results.md 1.5, docs/studies.md).
+``levels`` overrides them per factor; the first round's x0.5 / x2 stays reachable that way.
 """
 from __future__ import annotations
 
@@ -28,7 +32,7 @@ from cosim.studies.ride import RideCase, ride_case, validate as validate_case
 
 SEED001_FACTORS = ("C_sy", "K_sy", "K_cpy")
 #: default low and high levels as multiples of the parameter set's value
-DEFAULT_LOW, DEFAULT_HIGH = 0.5, 2.0
+DEFAULT_LOW, DEFAULT_HIGH = 0.9, 1.1
 #: the DOE's two responses (seed 001 Table 3): metric key -> label
 RESPONSES = {"std_acc_lateral": "std(y_c_ddot) [m/s^2]", "std_stroke_lateral": "std(y_c) [m]"}
 #: seed 001 Table 3, verbatim: signs of (C_sy, K_sy, K_cpy), std(y_c_ddot) m/s^2, std(y_c) m
@@ -78,7 +82,8 @@ def resolve_levels(vehicle: str, factors, levels: dict | None = None) -> dict[st
     pset.require(factors, origin="--factors")
     out = {}
     for name in factors:
-        lo, hi = levels.get(name, (pset[name] * DEFAULT_LOW, pset[name] * DEFAULT_HIGH))
+        # 12 significant digits: 5e4 x 1.1 is 55000, not 55000.00000000001, in tables and JSON
+        lo, hi = levels.get(name, tuple(float(f"{pset[name] * f:.12g}") for f in (DEFAULT_LOW, DEFAULT_HIGH)))
         lo_v, hi_v = (float(pset.with_values({name: v}, origin=f"--levels ({name} {which})")[name])
                       for v, which in ((lo, "low"), (hi, "high")))
         if not lo_v < hi_v:
@@ -110,7 +115,7 @@ def doe_study(factors, *, levels=None, speeds=(15.0, 50.0, 90.0), engine: str = 
     factors : sequence of str
         Parameter names of the metro set (e.g. ``C_sy``, ``K_sy``, ``K_cpy``).
     levels : dict, optional
-        ``{name: (low, high)}`` in SI units (strings accepted); default x0.5 / x2.
+        ``{name: (low, high)}`` in SI units (strings accepted); default x0.9 / x1.1.
     speeds : sequence of float
         km/h; every test runs at each.
     engine, ssp, track_class, seed, stop, step :

@@ -37,7 +37,7 @@ def test_seed_effects_from_table3_by_hand():
 
 def test_default_and_given_levels():
     lv = doe.resolve_levels("metro", ["C_sy", "K_sy"])
-    assert lv["C_sy"] == (2.5e4, 1.0e5) and lv["K_sy"] == (2.5e5, 1.0e6)
+    assert lv["C_sy"] == (4.5e4, 5.5e4) and lv["K_sy"] == (4.5e5, 5.5e5)
     lv = doe.resolve_levels("metro", ["C_sy"], doe.parse_levels("C_sy=1e4:3e4"))
     assert lv["C_sy"] == (1e4, 3e4)
 
