@@ -696,7 +696,7 @@ def main(argv=None) -> int:
     except SystemExit as exc:          # argparse: usage and message already on stderr
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else EXIT["bad_input"])
     except KeyboardInterrupt as exc:   # Interrupted (a run stopped at a step boundary) or a plain Ctrl-C
-        _err(_interrupted_line(exc, args))
+        _err(_interrupted_line(exc, args) + _keep_finished_cases(exc, args))
         return EXIT["interrupted"]
     except BrokenPipeError:
         _quiet_stdout()
@@ -713,6 +713,23 @@ def main(argv=None) -> int:
     except Exception as exc:  # noqa: BLE001 -- anything else: one line, never a traceback
         _err(f"error: unexpected {type(exc).__name__}: {exc}")
         return EXIT["unexpected"]
+
+
+def _keep_finished_cases(exc: BaseException, args) -> str:
+    """A study stopped by a signal: write the cases it finished to ``<out>/cases_partial.json``."""
+    finished = getattr(exc, "finished", None)
+    out = getattr(args, "out", None)
+    if not finished or out is None:
+        return ""
+    from cosim.results import write_json
+    path = Path(out) / "cases_partial.json"
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        write_json(path, {"status": "interrupted", "command": args.command, "finished_cases": len(finished),
+                          "cases": finished})
+    except (OSError, ValueError) as err:
+        return f"; {len(finished)} finished cases could not be written to {path} ({err})"
+    return f"; {len(finished)} finished cases in {path}"
 
 
 def _partial_note(args) -> str:

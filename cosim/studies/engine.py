@@ -25,6 +25,10 @@ FMUs are loaded inside the case function, i.e. inside the process that runs it. 
 their own seeds, so the results do not depend on where or in which order they ran (tests:
 serial, LocalCluster and an existing scheduler give identical values).
 
+An interrupt (Ctrl-C, SIGTERM: :class:`cosim.errors.Interrupted`) does stop them; leaving a
+session it carries every case finished in that session as ``exc.finished`` (plain records,
+:func:`finished_records`), which the command line writes to ``cases_partial.json``.
+
 A case that raises does not stop the others: its :class:`Outcome` holds the error text
 (exception type and message) and the other cases' values are kept. A worker that dies
 (e.g. a crashing FMU) is reported the same way, for every case of the task it was running.
@@ -324,6 +328,9 @@ class _Session:
         self.workers = workers or default_workers()
         self.client = self.cluster = None
         self.location = ""
+        #: (batch number, Outcome) of every case finished in this session, kept for an interrupt
+        self.finished: list[tuple[int, Outcome]] = []
+        self.batches = 0
         if scheduler not in (None, SERIAL, LOCAL):    # an address: connect now, fail before any case
             self.client, _, self.location = _connect(scheduler)
 
@@ -362,9 +369,34 @@ def session(scheduler: str | None = None, workers: int | None = None):
     _OPEN.append(sess)
     try:
         yield
+    except KeyboardInterrupt as exc:
+        # Ctrl-C / SIGTERM (cosim.errors.Interrupted): the cases finished so far travel with the
+        # interrupt, so that the command line can keep them on disk (cli: cases_partial.json)
+        exc.finished = finished_records(sess.finished)
+        raise
     finally:
         _OPEN.clear()
         sess.close()
+
+
+def finished_records(finished: Sequence[tuple[int, Outcome]]) -> list[dict]:
+    """Plain records (``batch``, ``case``, ``label``, ``value``, ``error``, ``worker``) of finished cases."""
+    return [{"batch": b, "case": o.index, "label": o.label, "value": o.value, "error": o.error,
+             "worker": o.worker} for b, o in finished]
+
+
+class _Tally:
+    """Counts a batch's finished cases: the progress callback, and the session's record of them."""
+
+    def __init__(self, sess: _Session, progress):
+        self.progress, self.sess = progress, sess
+        sess.batches += 1
+        self.batch = sess.batches
+
+    def __call__(self, outcome: Outcome) -> None:
+        self.sess.finished.append((self.batch, outcome))
+        if self.progress:
+            self.progress(1)
 
 
 def _serial(fn, cases, labels, progress, first: int = 0) -> list[Outcome]:
@@ -372,8 +404,7 @@ def _serial(fn, cases, labels, progress, first: int = 0) -> list[Outcome]:
     for i, (case, label) in enumerate(zip(cases, labels), start=first):
         r = _guarded(fn, case)
         out.append(Outcome(i, label, r.get("value"), r.get("error"), r["worker"]))
-        if progress:
-            progress(1)
+        progress(out[-1])
     return out
 
 
@@ -393,8 +424,7 @@ def _submit(client, fn, cases, labels, progress, size: int, first: int = 0) -> l
             results = [lost] * len(group)
         for i, r in zip(group, results):
             outcomes[i] = Outcome(first + i, labels[i], r.get("value"), r.get("error"), r.get("worker", "lost"))
-            if progress:
-                progress(1)
+            progress(outcomes[i])
     return outcomes
 
 
@@ -473,5 +503,5 @@ def run_cases(fn: Callable, cases: Sequence, *, labels: Sequence[str] | None = N
         return Report(where="no cases")
     if not _OPEN:
         with session(scheduler, workers):
-            return _in_session(_OPEN[0], fn, cases, labels, progress)
-    return _in_session(_OPEN[0], fn, cases, labels, progress)
+            return _in_session(_OPEN[0], fn, cases, labels, _Tally(_OPEN[0], progress))
+    return _in_session(_OPEN[0], fn, cases, labels, _Tally(_OPEN[0], progress))

@@ -1,9 +1,10 @@
 """Where study cases run: this process or a LocalCluster (chosen per batch), an existing scheduler, serially."""
+import json
 import logging
 
 import pytest
 
-from cosim.errors import ConfigurationError
+from cosim.errors import ConfigurationError, Interrupted
 from cosim.studies import engine
 from cosim.studies.sweeps import Case, _run as critical_speed_case
 
@@ -154,3 +155,47 @@ def test_results_do_not_depend_on_where_the_cases_ran(cluster):
     assert runs["local"][0].where == "LocalCluster with 2 worker processes (--scheduler local)"
     assert runs[cluster.scheduler_address][0].where.startswith(f"Dask scheduler {cluster.scheduler_address} with 2 workers")
     assert len(cluster.scheduler.workers) == 2          # the existing cluster outlives the study
+
+
+def _square_until_interrupted(x):
+    if x == 3:
+        raise Interrupted(signal_name="SIGTERM")
+    return x * x
+
+
+def test_an_interrupt_carries_the_cases_finished_in_the_session():
+    """A signal in the second batch of a session: both batches' finished cases travel with it
+    (values, labels, batch numbers), nothing is swallowed, and the session is closed."""
+    with pytest.raises(Interrupted) as info:
+        with engine.session("serial"):
+            engine.run_cases(_square_or_fail, [5, -1], labels=["p", "q"])
+            engine.run_cases(_square_until_interrupted, [1, 2, 3, 4], labels=["a", "b", "c", "d"])
+    finished = info.value.finished
+    assert [(r["batch"], r["label"], r["value"]) for r in finished] == [(1, "p", 25), (1, "q", None), (2, "a", 1), (2, "b", 4)]
+    assert "ValueError" in finished[1]["error"] and engine._OPEN == []
+
+
+def test_the_command_line_keeps_a_study_s_finished_cases(tmp_path, monkeypatch, capsys):
+    """`rail-cosim stability-map` stopped by a signal after two of four cases: exit 130, one line on
+    stderr naming the file, and the two critical speeds on disk, equal to an uninterrupted run's."""
+    from cosim import cli
+    from cosim.studies import sweeps
+    real, seen = sweeps._run, []
+
+    def stop_at_third(case):
+        seen.append(case)
+        if len(seen) == 3:
+            raise Interrupted(signal_name="SIGINT")
+        return real(case)
+
+    monkeypatch.setattr(sweeps, "_run", stop_at_third)
+    out = tmp_path / "map"
+    rc = cli.main(["stability-map", "--vehicle", "metro", "--x", "K_sy=4e5:6e5:2", "--y", "C_sy=4e4:6e4:2",
+                   "--scheduler", "serial", "--out", str(out)])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert rc == 130 and len(err) == 1 and f"2 finished cases in {out / 'cases_partial.json'}" in err[0], err
+    kept = json.loads((out / "cases_partial.json").read_text())
+    assert kept["status"] == "interrupted" and kept["command"] == "stability-map" and kept["finished_cases"] == 2
+    assert [c["label"] for c in kept["cases"]] == [c.label() for c in seen[:2]]
+    assert [c["value"]["critical_speed_kmh"] for c in kept["cases"]] == \
+        [real(c)["critical_speed_kmh"] for c in seen[:2]]
