@@ -208,7 +208,8 @@ def headline(res: dict) -> list[str]:
 
 
 NEXT = [
-    ("libcosim on the same SSP (pip install libcosimpy)", "python -c \"from libcosimpy.CosimExecution import CosimExecution as E; "
+    ("libcosim on the same SSP (pip install libcosimpy)", "python -c \"from libcosimpy.CosimLogging import log_output_level as L, CosimLogLevel as V; L(V.ERROR); "
+     "from libcosimpy.CosimExecution import CosimExecution as E; "
      "x = E.from_ssp_file('dist/MetroVehicle.ssp'); print(all(x.step() for _ in range(1000)))\""),
     ("another contact law", "rail-cosim compare dist/MetroVehicle.ssp --contact saturated --stop 3"),
     ("a ride study", "rail-cosim ride --vehicle metro --speeds 15,50,90 --track-class 5"),

@@ -116,3 +116,17 @@ def test_bad_options_are_refused_before_any_work(tmp_path):
     with pytest.raises(Exception, match=r"--step 0\.0 is invalid; allowed: 1e-4 <= step"):
         quickstart.run_quickstart(quickstart.QuickstartOptions(out=tmp_path / "o", step=0.0))
     assert not (tmp_path / "o").exists()
+
+
+def test_the_libcosim_hint_runs_as_printed_and_quietly(dist, tmp_path):
+    """The first 'next:' command, pasted into a shell beside dist/: libcosim runs 1000 steps of
+    the metro SSP and prints only True (its log level set to errors: no debug lines)."""
+    import subprocess
+    import sys
+    label, command = quickstart.NEXT[0]
+    assert "libcosim" in label
+    (tmp_path / "dist").symlink_to(dist, target_is_directory=True)
+    p = subprocess.run(command.replace("python ", f"{sys.executable} ", 1), shell=True, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0 and p.stdout.strip() == "True", (p.stdout, p.stderr)
+    assert p.stderr.strip() == "", p.stderr
