@@ -98,11 +98,19 @@ def main_effects(signs, values) -> list[float]:
     return [float(y[s[:, j] > 0].mean() - y[s[:, j] < 0].mean()) for j in range(s.shape[1])]
 
 
-def seed_effects() -> dict:
-    """Main effects of C_sy, K_sy, K_cpy computed from seed 001 Table 3's own numbers."""
+def seed_effects(relative: bool = False) -> dict:
+    """Main effects of C_sy, K_sy, K_cpy computed from seed 001 Table 3's own numbers.
+
+    ``relative``: divided by the mean response over the eight tests (as ``main_effects``'
+    ``relative`` entries of :func:`doe_study`), comparable between designs of different levels.
+    """
     signs = [[1 if c == "+" else -1 for c in row[0]] for row in SEED001_TABLE3]
-    return {key: dict(zip(SEED001_FACTORS, main_effects(signs, [row[1 + i] for row in SEED001_TABLE3])))
-            for i, key in enumerate(RESPONSES)}
+    out = {}
+    for i, key in enumerate(RESPONSES):
+        values = [row[1 + i] for row in SEED001_TABLE3]
+        scale = float(np.mean(values)) if relative else 1.0
+        out[key] = {n: e / scale for n, e in zip(SEED001_FACTORS, main_effects(signs, values))}
+    return out
 
 
 def doe_study(factors, *, levels=None, speeds=(15.0, 50.0, 90.0), engine: str = "cosim",
@@ -267,7 +275,7 @@ def _write(out: Path, result: dict) -> dict:
     (out / "claims.md").write_text("\n".join(claim_lines) + "\n")
     files = {"table3_md": str(out / "table3.md"), "claims_md": str(out / "claims.md")}
     from cosim.studies.plots import doe_effects
-    files["effects_png"] = str(doe_effects(result, seed_effects(), out / "doe_effects.png"))
+    files["effects_png"] = str(doe_effects(result, seed_effects(relative=True), out / "doe_effects.png"))
     from cosim.results import write_json
     write_json(out / "doe.json", {**result, **files})
     return files

@@ -175,10 +175,12 @@ def time_histories(table, path, title: str, signals=None, overlay=None, overlay_
 
 
 def doe_effects(result: dict, seed: dict, path) -> Path:
-    """Seed 001 Fig. 6-like bars: main effect of each factor on the two DOE responses.
+    """Seed 001 Fig. 6-like bars: main effect of each factor on the two DOE responses, in per
+    cent of the mean response (the two designs' levels differ, so absolute effects do not compare).
 
     Ours at every speed next to the effects computed from seed 001 Table 3's numbers
-    (the seed's responses at its own, unstated, levels).
+    (the seed's responses at its own, unstated, levels; ``seed`` is
+    ``doe.seed_effects(relative=True)``).
     """
     from cosim.studies.doe import RESPONSES
     names = result["factors"]
@@ -193,19 +195,20 @@ def doe_effects(result: dict, seed: dict, path) -> Path:
             eff = result["main_effects"][v][key]
             n_bad = unstable[v]
             tag = f"ours, {v} km/h" + (f" ({n_bad} of {len(result['tests'])} tests linearly unstable)" if n_bad else "")
-            ax.bar([j + i * width for j in x], [eff[n]["effect"] for n in names], width, label=tag,
+            ax.bar([j + i * width for j in x], [100 * eff[n]["relative"] for n in names], width, label=tag,
                    hatch="xx" if n_bad else None, edgecolor="r" if n_bad else None)
-        seed_vals = [seed[key].get(n, float("nan")) for n in names]
+        seed_vals = [100 * seed[key].get(n, float("nan")) for n in names]
         ax.bar([j + len(speeds) * width for j in x], seed_vals, width, color="k", alpha=0.6,
                label="seed 001 Table 3")
         ax.set_xticks([j + 0.4 - width / 2 for j in x], names)
         ax.axhline(0, color="k", lw=0.8)
-        ax.set_ylabel(f"main effect on {label}")
+        ax.set_ylabel(f"main effect on {label.split(' [')[0]}, % of mean")
         ax.grid(alpha=0.3, axis="y")
     lo, hi = axes[0].get_ylim()
     axes[0].set_ylim(lo, hi + 0.45 * (hi - lo))          # room for the legend above the bars
     axes[0].legend(fontsize=7, loc="upper left", framealpha=0.9)
-    fig.suptitle("Design of experiments: main effects (mean at + minus mean at -)"
+    fig.suptitle("Design of experiments: main effects (mean at + minus mean at -) relative to the mean;\n"
+                 "ours at the levels of table3.md, the seed's at its own (not printed)"
                  + ("; hatched: some tests linearly unstable" if any(unstable.values()) else ""))
     return _save(fig, path)
 

@@ -86,3 +86,12 @@ def test_doe_study_monolithic_writes_table3_and_checks_linearity(tmp_path):
     assert signs["K_sy"]["unstable_tests"] == [t["test"] for t in res["tests"]
                                                if not t["metrics"]["90"]["linearly_stable"]]
     assert "linearly unstable tests" in (tmp_path / "claims.md").read_text()
+
+
+def test_seed_relative_effects_are_the_effects_over_the_mean_response():
+    absolute, relative = doe.seed_effects(), doe.seed_effects(relative=True)
+    for i, key in enumerate(doe.RESPONSES):
+        mean = np.mean([row[1 + i] for row in doe.SEED001_TABLE3])
+        for n in doe.SEED001_FACTORS:
+            assert relative[key][n] * mean == pytest.approx(absolute[key][n], rel=1e-12)
+    assert relative["std_stroke_lateral"]["K_cpy"] == pytest.approx(-0.0051 / 0.00675, rel=0.02)   # Table 3 by hand
