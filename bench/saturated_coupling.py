@@ -7,7 +7,8 @@ secant scheme at 0.05 ms, and prints the deviations side by side (markdown table
 
     OPENBLAS_NUM_THREADS=1 python bench/saturated_coupling.py [--quick]
 
-``--quick``: 15 km/h only, 0.5 s. The full set takes about 40 min on one core
+``--quick``: 15 km/h only, 0.5 s. ``--only TEXT``: the cases whose label contains TEXT
+(e.g. ``--only "15 km/h perfect"``). The full set takes about 60 min on one core
 (OPENBLAS_NUM_THREADS=1 matters: threaded BLAS on 28 x 28 exponentials is several times slower).
 """
 from __future__ import annotations
@@ -47,16 +48,20 @@ def cases(quick):
     return [("15 km/h class 5", dict(kmh=15, stop=2.0, t_from=0.5)),
             ("50 km/h class 5", dict(kmh=50, stop=3.0, t_from=1.0)),
             ("90 km/h class 5", dict(kmh=90, stop=2.0, t_from=0.5)),
-            ("90 km/h perfect rails, 12 mm", dict(kmh=90, stop=2.0, t_from=0.5, track_class=None, offset=0.012))]
+            ("90 km/h perfect rails, 12 mm", dict(kmh=90, stop=2.0, t_from=0.5, track_class=None, offset=0.012)),
+            # the known limit (docs/coupling.md): impulsive start, full sliding over the first 30 ms
+            ("15 km/h perfect rails, 12 mm", dict(kmh=15, stop=0.4, t_from=0.1, track_class=None, offset=0.012))]
 
 
 def main(argv=None):
-    quick = "--quick" in (argv if argv is not None else sys.argv[1:])
+    argv = sys.argv[1:] if argv is None else argv
+    quick = "--quick" in argv
+    only = argv[argv.index("--only") + 1] if "--only" in argv else ""
     folder = Path(tempfile.mkdtemp(prefix="user_laws_"))
     write_user_laws(folder)
     print("| case | law | J | " + " | ".join(STATS) + " | hf 1 ms | hf ref |")
     print("|" + "---|" * (len(STATS) + 5))
-    for label, kw in cases(quick):
+    for label, kw in [c for c in cases(quick) if only in c[0]]:
         for law in ("sat", "cubic"):
             ref = run(f"{law}-secant", h=5e-5, folder=folder, **kw)
             for scheme in ("tangent", "secant"):
