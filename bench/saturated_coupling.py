@@ -64,6 +64,8 @@ def main(argv=None):
     for label, kw in [c for c in cases(quick) if only in c[0]]:
         for law in ("sat", "cubic"):
             ref = run(f"{law}-secant", h=5e-5, folder=folder, **kw)
+            values = " | ".join(f"{ref[s]:.4g}" for s in STATS)
+            print(f"| {label} | {law} | secant, 0.05 ms (reference) | {values} | | {ref['hf_psi_dot']:.2g} |", flush=True)
             for scheme in ("tangent", "secant"):
                 r = run(f"{law}-{scheme}", h=1e-3, folder=folder, **kw)
                 dev = " | ".join(f"{100 * (r[s] - ref[s]) / abs(ref[s]):+.2f} %" for s in STATS)
