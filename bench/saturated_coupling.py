@@ -8,7 +8,8 @@ secant scheme at 0.05 ms, and prints the deviations side by side (markdown table
     OPENBLAS_NUM_THREADS=1 python bench/saturated_coupling.py [--quick]
 
 ``--quick``: 15 km/h only, 0.5 s. ``--only TEXT``: the cases whose label contains TEXT
-(e.g. ``--only "15 km/h perfect"``). The full set takes about 60 min on one core
+(e.g. ``--only "15 km/h perfect"``). ``--order feedthrough``: the contacts' outputs from the
+states of the communication point (``JacobiMetro(order=...)``), reference included. The full set takes about 60 min on one core
 (OPENBLAS_NUM_THREADS=1 matters: threaded BLAS on 28 x 28 exponentials is several times slower).
 """
 from __future__ import annotations
@@ -36,9 +37,10 @@ def contacts(kind, V, folder):
     return [TemplateContact(load_user_law(folder, name, V=V)) for _ in range(4)]
 
 
-def run(kind, kmh, h, stop, t_from, folder, track_class=5, offset=0.0):
+def run(kind, kmh, h, stop, t_from, folder, track_class=5, offset=0.0, order="jacobi"):
     V = kmh / 3.6
-    metro = JacobiMetro(V, h, contacts(kind, V, folder), track_class=track_class, seed=1, offset=offset)
+    metro = JacobiMetro(V, h, contacts(kind, V, folder), track_class=track_class, seed=1, offset=offset,
+                        order=order)
     return statistics(V, *metro.run(stop, every=max(1, int(round(1e-3 / h)))), t_from)
 
 
@@ -57,17 +59,18 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     quick = "--quick" in argv
     only = argv[argv.index("--only") + 1] if "--only" in argv else ""
+    order = argv[argv.index("--order") + 1] if "--order" in argv else "jacobi"
     folder = Path(tempfile.mkdtemp(prefix="user_laws_"))
     write_user_laws(folder)
     print("| case | law | J | " + " | ".join(STATS) + " | hf 1 ms | hf ref |")
     print("|" + "---|" * (len(STATS) + 5))
     for label, kw in [c for c in cases(quick) if only in c[0]]:
         for law in ("sat", "cubic"):
-            ref = run(f"{law}-secant", h=5e-5, folder=folder, **kw)
+            ref = run(f"{law}-secant", h=5e-5, folder=folder, order=order, **kw)
             values = " | ".join(f"{ref[s]:.4g}" for s in STATS)
             print(f"| {label} | {law} | secant, 0.05 ms (reference) | {values} | | {ref['hf_psi_dot']:.2g} |", flush=True)
             for scheme in ("tangent", "secant"):
-                r = run(f"{law}-{scheme}", h=1e-3, folder=folder, **kw)
+                r = run(f"{law}-{scheme}", h=1e-3, folder=folder, order=order, **kw)
                 dev = " | ".join(f"{100 * (r[s] - ref[s]) / abs(ref[s]):+.2f} %" for s in STATS)
                 print(f"| {label} | {law} | {scheme} | {dev} | {r['hf_psi_dot']:.2g} | {ref['hf_psi_dot']:.2g} |",
                       flush=True)

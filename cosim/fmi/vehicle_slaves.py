@@ -170,13 +170,15 @@ CONTACT_FIELDS = {
     "h_fl": ("h_fl", "m", "depth of the flange force below the wheelset centre (roll lever)"),
     "mu": ("mu", "1", "friction coefficient"),
     "saturation_law": ("saturation_law", None, "1 Shen-Hedrick-Elkins, 2 Polach"),
+    "coupling_jacobian": ("coupling_jacobian", None, "exported J: 1 secant (Jacobi master), 0 tangent "
+                                                     "(Gauss-Seidel master; docs/coupling.md)"),
 }
 LAW_FIELDS = {
     "kalker": ["V", "f_lat", "f_lat_spin", "f_spin", "f_lon", "lam", "a", "r0", "normal_model", "k_gy", "k_gpsi",
                "K_rz", "C_rz", "W"],
 }
 LAW_FIELDS["flange"] = LAW_FIELDS["kalker"] + ["K_ry", "C_ry", "delta", "h_fl"]
-LAW_FIELDS["saturated"] = LAW_FIELDS["flange"] + ["mu", "saturation_law"]
+LAW_FIELDS["saturated"] = LAW_FIELDS["flange"] + ["mu", "saturation_law", "coupling_jacobian"]
 
 
 class ContactSlave(VehicleSlave):

@@ -123,6 +123,11 @@ class ContactParams:
         Depth of the flange force's line of action below the wheelset centre, m: the
         flange force gives a roll moment ``Mx = h_fl Fy_flange`` (normal_model 1). 0 (default,
         seed 001 eq. 17/20): acting at the centre; ``r0`` puts it at rail-head height.
+    coupling_jacobian : {1, 0}
+        Jacobian a saturating law exports for the co-simulation (:meth:`ContactLaw.coupling`):
+        1 the secant one (default: for a Jacobi master, whose contact outputs are one step
+        old), 0 the true derivative (for a master that evaluates the contact on the wheelset
+        state the bogie's step starts from, our Gauss-Seidel: docs/coupling.md).
     """
 
     V: float
@@ -145,10 +150,12 @@ class ContactParams:
     mu: float = DEFAULT_MU
     saturation_law: int = 1
     h_fl: float = 0.0
+    coupling_jacobian: int = 1
 
     def __post_init__(self):
         _check_choice("normal_model", self.normal_model, (0, 1))
         _check_choice("saturation_law", self.saturation_law, (1, 2))
+        _check_choice("coupling_jacobian", self.coupling_jacobian, (0, 1))
         for key, (ok, allowed) in _RULES.items():
             _check(key, getattr(self, key), ok, allowed)
 
@@ -707,7 +714,13 @@ class Saturated(KalkerFlange):
         the tangent, and makes the bogie's linearly implicit step a monotone (Kachanov-type)
         iteration towards the force balance. Normal contact, wheel-load dependence and
         flange keep their true derivatives. Same arrays as :meth:`linearisation`.
+
+        With ``params.coupling_jacobian = 0`` it is :meth:`linearisation` (the tangent): right
+        when the contact is evaluated on the state the bogie's step starts from (Gauss-Seidel
+        data flow), where the tangent neither cycles nor damps a sliding wheelset.
         """
+        if self.p.coupling_jacobian == 0:
+            return self.linearisation(q, rail)
         q = np.asarray(q, dtype=float).reshape(-1).copy()
         x = _stack(q, rail)
         d = np.zeros((13, 12))

@@ -91,11 +91,21 @@ class JacobiMetro:
         Track of the TrackIrregularity FMU (FRA class, seed); ``track_class=None``: perfect rails.
     offset : float
         Initial lateral offset of wheelset 1, m (the bogies' ``y0_wheelset1``).
+    order : {"jacobi", "feedthrough"}
+        Data flow of the contacts. ``"jacobi"``: their outputs come from the inputs of the
+        previous communication point (``lin`` one step old), as in our Jacobi master.
+        ``"feedthrough"``: a Jacobi master that resolves the direct feed-through at each
+        communication point (sets the contacts' inputs from the bodies' outputs of ``t_n``
+        and reads their outputs before any body steps): the outputs a bogie uses over
+        ``t_n -> t_n + h`` come from the wheelset and rail states of ``t_n``; the car body and
+        bogies exchange as in Jacobi (``bench/feedthrough_coupling.py`` is that master).
     """
 
-    def __init__(self, V, h, contacts, track_class=5, seed=1, offset=0.0, pset=None):
+    def __init__(self, V, h, contacts, track_class=5, seed=1, offset=0.0, pset=None, order="jacobi"):
+        if order not in ("jacobi", "feedthrough"):
+            raise ValueError(f"order must be 'jacobi' or 'feedthrough', got {order!r}")
         p = pset or params.load("metro")
-        self.h, self.contacts = float(h), contacts
+        self.h, self.contacts, self.order = float(h), contacts, order
         self.car = CarBody(p)
         x0 = np.zeros(26)
         front = TrailerBogie(p, p.l_s, V)
@@ -133,17 +143,22 @@ class JacobiMetro:
     def initialize(self):
         rails = self.rails()
         # contact outputs from the inputs of this communication point (read one step later)
-        self._published = [(c.outputs(w, r), w.copy(), r[:4].copy())
-                           for c, w, r in zip(self.contacts, self._wheelsets(), rails)]
+        self._publish(rails)
         q, qd = self.car.state
         pairs = self._interfaces(rails)
         for bogie, pair in zip(self.bogies, pairs):
             bogie.initialize(q, qd, pair, self.car.acceleration)
         self.car.initialize([b.secondary_interface() for b in self.bogies])
 
+    def _publish(self, rails):
+        self._published = [(c.outputs(w, r), w.copy(), r[:4].copy())
+                           for c, w, r in zip(self.contacts, self._wheelsets(), rails)]
+
     def step(self):
         t = self.n * self.h
         rails = self.rails()
+        if self.order == "feedthrough" and self.n > 0:       # contacts refreshed from the states of t
+            self._publish(rails)
         q, qd = self.car.state
         qdd = self.car.acceleration
         secondary = [b.secondary_interface() for b in self.bogies]
@@ -154,7 +169,8 @@ class JacobiMetro:
             bogie.step(t, self.h, q, qd, pair, qdd)
         if self.stream is not None:
             self.stream.advance(t, self.h)
-        self._published = [(c.outputs(w, r), w, r[:4].copy()) for c, w, r in inputs]
+        if self.order == "jacobi":
+            self._published = [(c.outputs(w, r), w, r[:4].copy()) for c, w, r in inputs]
         self.n += 1
 
     def record(self) -> dict:

@@ -20,11 +20,14 @@ measured). What the tests pin:
 """
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 import pytest
 
 from cosim import params
 from cosim.physics.contact import Saturated, _stack, contact_params_metro
+from cosim.physics.track import RailStream
 
 from chord_oracle import OracleChordContact, chord_jacobian
 from coupling_metrics import relative_differences, statistics
@@ -87,3 +90,42 @@ def test_the_error_is_in_the_sliding_phase(fine):
     contacts = [OracleChordContact(_law(), H, t, states[:, k], n_told=30) for k in range(4)]
     diff = relative_differences(_stats(contacts), ref)
     assert max(diff.values()) < 0.005, diff
+
+
+# ---- the fix: contact feed-through resolved at the communication point, tangent -----------------
+HF_LEVEL = 1e-3                  # stated level: RMS fraction of wheelset psi_dot above 100 Hz
+
+
+def _feedthrough_tangent(h, **kw):
+    """Our saturated law exporting its true derivative (``coupling_jacobian = 0``), the contacts
+    evaluated on the state each bogie step starts from (``order="feedthrough"``)."""
+    contacts = law_contacts("saturated", V, coupling_jacobian=0)
+    return JacobiMetro(V, h, contacts, seed=1, order="feedthrough", **kw)
+
+
+def test_feedthrough_tangent_passes_the_12mm_start(fine):
+    """The case the secant scheme misses (+25 % on std lateral creepage under Jacobi): within 2 %
+    of the converged run on every statistic, no step-period content (measured: +0.2 %)."""
+    out = _feedthrough_tangent(H, track_class=None, offset=OFFSET).run(STOP)
+    coarse = statistics(V, *out, T_FROM)
+    diff = relative_differences(coarse, fine[0])
+    assert max(diff.values()) < 0.02, diff
+    assert coarse["hf_psi_dot"] < HF_LEVEL
+
+
+def test_feedthrough_tangent_does_not_cycle_after_a_kick():
+    """The start that sets the Jacobi tangent cycling (track with a step at t = 0, see
+    test_saturated_coupling.py): with the contacts refreshed at the communication point the tangent stays within 2 % of
+    a 0.1 ms run of the secant scheme (measured 0.25 %) with no high-frequency yaw."""
+    def kicked(metro):
+        track = copy.copy(metro.stream.track)
+        track.fade_in = 0.0
+        metro.stream = RailStream(track, 0.0)
+        return metro
+    stop, t_from = 0.3, 0.1
+    fine_run = kicked(JacobiMetro(V, H_FINE, law_contacts("saturated", V), track_class=5, seed=1))
+    ref = statistics(V, *fine_run.run(stop, every=int(round(1e-3 / H_FINE))), t_from)
+    coarse = statistics(V, *kicked(_feedthrough_tangent(H, track_class=5)).run(stop), t_from)
+    diff = relative_differences(coarse, ref)
+    assert max(diff.values()) < 0.02, diff
+    assert coarse["hf_psi_dot"] < HF_LEVEL
