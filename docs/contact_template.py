@@ -135,7 +135,7 @@ def finite_difference_jacobian(force, x: np.ndarray, columns, rel: float = 1e-6,
     return out
 
 
-def saturate(F_lin, J_lin, limit: float, shape):
+def saturate(F_lin, J_lin, limit: float, shape, secant: bool = True):
     """Saturate the creep forces of one wheel, with the *secant* Jacobian the coupling needs.
 
     A nonlinear creep law of the usual form scales the linear (Kalker) forces of a wheel
@@ -144,6 +144,8 @@ def saturate(F_lin, J_lin, limit: float, shape):
     the tangent: on the saturated branch the tangent along the force tends to 0, the force
     is then held explicitly over the 1 ms macro step and the wheelset falls into a
     step-period oscillation (docs/user_contact.md, section 6; docs/coupling.md).
+    ``secant=False`` returns the tangent instead: for a master that refreshes the contact's
+    outputs at the communication point (docs/coupling.md, "The fix"), not for ours.
 
     Parameters
     ----------
@@ -153,24 +155,34 @@ def saturate(F_lin, J_lin, limit: float, shape):
     J_lin : ndarray (k, n)
         Their derivatives w.r.t. your inputs (e.g. the 8 wheelset and 4 rail inputs).
     limit : float
-        ``mu N`` of the wheel, N; ``<= 0`` (wheel lifted): no creep force.
+        ``mu N`` of the wheel, N; ``<= 0`` (wheel lifted): no creep force. Taken as constant:
+        if yours depends on the inputs, the tangent misses that term (add it yourself).
     shape : callable
         ``f(u) = F / limit`` for ``u >= 0``: ``f(0) = 0``, ``f'(0) = 1``, increasing, concave,
         ``f <= 1`` (e.g. ``u - u**2/3 + u**3/27`` up to ``u = 3``, then 1).
+    secant : bool
+        True (default): the secant Jacobian; False: the tangent (``f'`` by central differences).
 
     Returns
     -------
     F : ndarray (k,)
         ``r F_lin``.
     J : ndarray (k, n)
-        ``r J_lin``, the secant Jacobian.
+        ``r J_lin``, the secant Jacobian (or the tangent ``r J_lin + F_lin (dr/du) du/dx``).
     """
     F_lin, J_lin = np.asarray(F_lin, dtype=float), np.asarray(J_lin, dtype=float)
     if limit <= 0:
         return 0.0 * F_lin, 0.0 * J_lin
-    u = math.hypot(F_lin[0], F_lin[1]) / limit
+    m = math.hypot(F_lin[0], F_lin[1])
+    u = m / limit
     r = 1.0 if u < 1e-12 else float(shape(u)) / u
-    return r * F_lin, r * J_lin
+    if secant or u < 1e-12:
+        return r * F_lin, r * J_lin
+    e = 1e-6 * max(u, 1.0)
+    lo = max(u - e, 0.0)
+    df = (float(shape(u + e)) - float(shape(lo))) / (u + e - lo)     # f'(u)
+    du = (F_lin[0] * J_lin[0] + F_lin[1] * J_lin[1]) / (m * limit)   # du/dx
+    return r * F_lin, r * J_lin + np.outer(F_lin, (df - r) / u * du)
 
 
 class MyContact(ArraySlave):

@@ -145,3 +145,40 @@ def test_user_cubic_law_jacobians(user_folder):
     np.testing.assert_allclose(np.hstack([J, Jr]) @ big, F, rtol=1e-10)
     linear = _fd(tangent, small) @ big                      # the linear law's force at the same point
     assert abs(F[3]) < 0.9 * abs(linear[3])                  # the point is saturated
+
+
+def test_template_saturate_tangent_is_the_derivative(user_folder):
+    """``saturate(..., secant=False)`` (docs/contact_template.py): central differences of its
+    own forces, below and beyond saturation; the default stays the secant ``r J_lin``."""
+    saturate = _template_saturate(user_folder)
+    shape = lambda u: u - u**2 / 3 + u**3 / 27 if u < 3 else 1.0      # noqa: E731 (SHE)
+    rng = np.random.default_rng(3)
+    J_lin = rng.normal(size=(3, 5)) * 1e6
+    limit = 2e4
+    us = []
+    for scale in (2e-3, 1.5e-2, 8e-2):                                # u below 1, about 1-3, beyond 3
+        x = rng.normal(size=5) * scale
+        F, J = saturate(J_lin @ x, J_lin, limit, shape, secant=False)
+        step = 1e-7 * scale
+        fd = np.array([(saturate(J_lin @ (x + d), J_lin, limit, shape)[0]
+                        - saturate(J_lin @ (x - d), J_lin, limit, shape)[0]) / (2 * step)
+                       for d in np.eye(5) * step]).T
+        np.testing.assert_allclose(J, fd, rtol=1e-4, atol=1e-6 * np.abs(fd).max())
+        F_sec, J_sec = saturate(J_lin @ x, J_lin, limit, shape)
+        u = np.hypot(*(J_lin @ x)[:2]) / limit
+        np.testing.assert_allclose(J_sec, shape(u) / u * J_lin, rtol=1e-12)
+        us.append(u)
+    assert min(us) < 1 < 3 < max(us), us
+
+
+def _template_saturate(folder):
+    import importlib.util
+    import sys
+    sys.path.insert(0, str(folder))
+    try:
+        spec = importlib.util.spec_from_file_location("MyContact", folder / "MyContact.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(folder))
+    return module.saturate
