@@ -375,3 +375,26 @@ def test_parameter_starts_are_the_parameter_sets(dist, name):
     expected = {k: v for k, v in expected_starts(name).items() if np.isfinite(v)}
     assert set(expected) <= set(starts), set(expected) - set(starts)
     assert {k: starts[k] for k in expected} == expected
+
+
+def test_saturated_contact_coupling_jacobian_switch(dist):
+    """``coupling_jacobian``: 1 (default) exports the law's secant Jacobian, 0 its tangent (the
+    physics object's ``coupling`` and ``linearisation``), with the same force."""
+    md = describe(dist, "SaturatedContact")
+    p = parameter_starts(md)
+    assert p["coupling_jacobian"] == 1
+    t = T_IN
+    cols = {f"wheelset.{q}": 0.0 for q in Q8} | {f"rail.{r}": 0.0 for r in c.RAIL_PORTS}
+    cols |= {"wheelset.psi": 0.01 * np.sin(2 * np.pi * 20 * t), "wheelset.y_dot": 0.3 * np.cos(2 * np.pi * 20 * t)}
+    out = {cj: run(dist, "SaturatedContact", cols, start_values={"coupling_jacobian": cj}) for cj in (0, 1)}
+    law = make_law("saturated", contact_params_metro(params.load("metro"), p["V"], K_ry=p["K_ry"], C_ry=p["C_ry"],
+                                                     delta=p["delta"], W=p["W"], mu=p["mu"]))
+    k = int(np.argmax(np.abs(out[1]["contact.Fy"])))           # a saturated point
+    q = np.array([out[1][f"contact.lin.{n}"][k] for n in Q8])
+    J_sec, J_tan = law.coupling(q, np.zeros(4))[1], law.linearisation(q, np.zeros(4))[1]
+    assert np.abs(J_sec - J_tan).max() > 0.1 * np.abs(J_sec).max()   # saturated: they differ
+    for cj, method in ((1, law.coupling), (0, law.linearisation)):
+        F0, J, _, _ = method(q, np.zeros(4))
+        got = np.array([[out[cj][f"contact.J_{f}_{n}"][k] for n in Q8] for f in c.CONTACT_F])
+        np.testing.assert_allclose(got, J, rtol=1e-6, atol=1e-6 * np.abs(J).max())
+        np.testing.assert_allclose(out[cj]["contact.Fy"][k], F0[0], rtol=1e-9)

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 from cosim import params
+from cosim.errors import ParameterError
 from cosim.physics.contact import Saturated, contact_params_metro
 from cosim.physics.track import RailStream
 
@@ -182,3 +183,16 @@ def _template_saturate(folder):
     finally:
         sys.path.remove(str(folder))
     return module.saturate
+
+
+def test_coupling_jacobian_parameter():
+    """``coupling_jacobian = 0``: ``coupling`` is the tangent (``linearisation``); only 0 and 1."""
+    p = contact_params_metro(params.load("metro"), V)
+    q = np.array([2e-3, 0, 0, 1e-3, 3e-2 * V, 0, 0, 0.02])          # saturated
+    tangent = Saturated(p.with_values(coupling_jacobian=0))
+    for a, b in zip(tangent.coupling(q, np.zeros(4)), Saturated(p).linearisation(q, np.zeros(4))):
+        np.testing.assert_array_equal(a, b)
+    assert not np.allclose(Saturated(p).coupling(q, np.zeros(4))[1], tangent.coupling(q, np.zeros(4))[1])
+    for bad in (2, -1, 1.0, True):
+        with pytest.raises(ParameterError, match="coupling_jacobian"):
+            p.with_values(coupling_jacobian=bad)
