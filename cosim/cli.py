@@ -212,7 +212,7 @@ def cmd_run(args) -> int:
     if args.json:
         print(_dump(summary))
     else:
-        print(f"{summary['steps']} steps of {o.step:g} s with {o.algorithm}; results in {summary['results_csv']}, "
+        print(f"{summary['steps']} steps of {o.step:g} s with {summary['algorithm']}; results in {summary['results_csv']}, "
               f"plot {summary.get('plot')}")
         w, fade = summary["rms_window_s"], summary["track_fade_in_end_s"]
         print(f"summary.json 'rms' covers {w[0]:g}-{w[1]:g} s, the whole run"
@@ -496,7 +496,9 @@ def _cosim_opts(p, default_out):
     _step_opt(p)
     _opt(p, "--output-interval", type=float, lo=0, hi=100, unit="s",
          help="interval of the result rows, s (a multiple of --step; default: the step, at least 1 ms)")
-    p.add_argument("--algorithm", default="jacobi", help="jacobi, gauss-seidel or adaptive (default jacobi)")
+    p.add_argument("--algorithm", default="auto",
+                   help="auto, jacobi, jacobi-feedthrough, gauss-seidel or adaptive (default auto: jacobi, or "
+                        "jacobi-feedthrough when a contact has a saturating law's coupling_jacobian parameter)")
     p.add_argument("--contact", help="kalker, flange, saturated or a path to a contact FMU")
     _track_opts(p)
     _opt(p, "--offset", type=float, lo=-0.05, hi=0.05, lo_open=False, unit="m",
@@ -579,7 +581,9 @@ def build_parser() -> argparse.ArgumentParser:
     _opt(p, "--offset", type=float, default=0.002, lo=-0.05, hi=0.05, lo_open=False, unit="m",
          help="initial lateral offset of wheelset 1, m (default 0.002)")
     _step_opt(p)
-    p.add_argument("--algorithm", default="jacobi", help="jacobi, gauss-seidel or adaptive (default jacobi)")
+    p.add_argument("--algorithm", default="auto",
+                   help="auto, jacobi, jacobi-feedthrough, gauss-seidel or adaptive (default auto: jacobi, or "
+                        "jacobi-feedthrough when a contact has a saturating law's coupling_jacobian parameter)")
     p.add_argument("--contact", help="kalker, flange, saturated or a path to a contact FMU")
     _opt(p, "--max-runs", type=int, default=24, lo=1, hi=1000, lo_open=False, help="co-simulation budget (default 24)")
     p.add_argument("--json", action="store_true")

@@ -79,7 +79,7 @@ class RunOptions:
     speed_kmh: float = 90.0
     stop: float | None = None        # None: the SSP's DefaultExperiment stopTime, else 10 s
     step: float = 1e-3
-    algorithm: str = "jacobi"
+    algorithm: str = "auto"         # see resolve_algorithm
     contact: str | None = None
     track_class: int | None = None
     seed: int | None = None
@@ -122,7 +122,8 @@ def validate(o: RunOptions) -> None:
             raise ConfigurationError(f"{opt} {value!r} is invalid; allowed: {allowed}")
     if o.stop is not None:
         check_steps(o.stop, o.step)
-    make_algorithm(o.algorithm)
+    if o.algorithm != AUTO:
+        make_algorithm(o.algorithm)
     if o.out is not None:
         check_writable_folder(o.out, "--out")
 
@@ -227,6 +228,39 @@ def _all_outputs(system) -> dict:
             for inst, slave in system.slaves.items()}
 
 
+AUTO = "auto"
+#: a contact FMU with this parameter offers a saturating law's choice of coupling Jacobian
+#: (1 secant, 0 tangent; cosim.physics.contact.ContactParams.coupling_jacobian)
+COUPLING_PARAMETER = "coupling_jacobian"
+
+
+def resolve_algorithm(o: RunOptions, system) -> str:
+    """``--algorithm`` as given, or for ``auto``: ``jacobi-feedthrough`` when a contact offers
+    the coupling choice of a saturating law, else ``jacobi``.
+
+    Why: at 1 ms the plain Jacobi master hands the bogie a contact force one step old, and its
+    linearly implicit step extrapolates it over two steps; during full sliding (a 12 mm start
+    at 15 km/h) no Jacobian exported by the contact alone keeps that within 2 % of a fine
+    step. Resolving the contacts' feed-through at the communication point and exporting the
+    tangent does (docs/coupling.md). Linear laws keep Jacobi (libcosim's algorithm; the
+    feed-through would only change round-off).
+    """
+    if o.algorithm != AUTO:
+        return o.algorithm
+    offers = any(COUPLING_PARAMETER in s.variables for s in system.slaves.values())
+    return "jacobi-feedthrough" if offers else "jacobi"
+
+
+def _pair_coupling(system, algorithm: str) -> None:
+    """With the feed-through resolved, saturating contacts export their tangent (the secant
+    is for the one-step-delayed Jacobi coupling, where the tangent can cycle)."""
+    if algorithm != "jacobi-feedthrough":
+        return
+    for inst, slave in system.slaves.items():
+        if COUPLING_PARAMETER in slave.variables:
+            system.parameters.setdefault(inst, {})[COUPLING_PARAMETER] = 0
+
+
 def build_system(o: RunOptions):
     """The checked system with speed, track and contact options applied (not instantiated).
 
@@ -263,6 +297,8 @@ def build_system(o: RunOptions):
             params["seed"] = o.seed
         if o.offset is not None and inst in ("bogie", "bogie1") and "y0_wheelset1" in slave.variables:
             params["y0_wheelset1"] = o.offset
+    system.algorithm = resolve_algorithm(o, system)
+    _pair_coupling(system, system.algorithm)
     _check_track_options(o, system)
     system.check()
     if contact is not None and o.contact not in CONTACT_LAWS and o.check_contact:
@@ -396,7 +432,7 @@ def run(o: RunOptions, progress=None, keep: bool = True):
         raise ConfigurationError("run(keep=False) streams to files: give RunOptions.out")
     system, dropped = build_system(o)
     start, stop = times(o, system.description)
-    o = replace(o, stop=stop)
+    o = replace(o, stop=stop, algorithm=system.algorithm)
     _check_output_size(o, system, start, stop, keep)
     algo = make_algorithm(o.algorithm)
     out = Path(o.out) if o.out else None

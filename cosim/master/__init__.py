@@ -7,7 +7,7 @@ algorithm from :mod:`cosim.master.algorithms`.
 from __future__ import annotations
 
 from cosim.errors import ConfigurationError
-from cosim.master.algorithms import ALGORITHMS, GaussSeidel, Jacobi, StepDoubling, make_algorithm
+from cosim.master.algorithms import ALGORITHMS, GaussSeidel, Jacobi, JacobiFeedthrough, StepDoubling, make_algorithm
 from cosim.master.execution import Execution, Observer, RunResult
 from cosim.master.slave import FMUSlave
 from cosim.master.ssp import SystemDescription, read_ssp
@@ -50,5 +50,5 @@ def load_system(path, parameters=None, replace=None, record=None) -> CoSystem:
     return system
 
 
-__all__ = ["ALGORITHMS", "CoSystem", "Execution", "FMUSlave", "GaussSeidel", "Jacobi", "Observer",
+__all__ = ["ALGORITHMS", "CoSystem", "Execution", "FMUSlave", "GaussSeidel", "Jacobi", "JacobiFeedthrough", "Observer",
            "RunResult", "StepDoubling", "load_system", "make_algorithm", "read_ssp"]

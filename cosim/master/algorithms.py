@@ -5,6 +5,10 @@ step it may choose; the execution owns the clock. ``step(system, t, h) -> h_take
 
 - :class:`Jacobi`: every slave steps with the others' outputs of the last communication
   point (what libcosim's fixed-step algorithm and FMPy's SSP runner do).
+- :class:`JacobiFeedthrough`: Jacobi, but the direct-feedthrough slaves (those with an input
+  that an output depends on directly, e.g. a stateless contact law) are first re-evaluated
+  at the communication point on the others' outputs of ``t``, so every slave steps with
+  inputs consistent at ``t`` (docs/coupling.md: the saturated contact at 1 ms).
 - :class:`GaussSeidel`: slaves step one after the other in the order of the declared
   direct-feedthrough dependencies, each seeing the outputs its predecessors just produced.
 - :class:`StepDoubling`: error control with rollback through FMU state: one step of ``H``
@@ -44,6 +48,33 @@ class Jacobi(Algorithm):
             slave.do_step(t, h)
         system.read_all()
         return h
+
+
+class JacobiFeedthrough(Jacobi):
+    """Jacobi with the direct feed-through resolved at each communication point.
+
+    Before the slaves step from ``t``, every slave that receives a connection into an input
+    some output depends on directly (the declared ModelStructure dependencies) gets its
+    inputs from the outputs of ``t`` and its outputs are read again, in the feed-through
+    graph's topological order (algebraic loops are refused at setup). The others then step
+    in parallel as in :class:`Jacobi`. For a stateless slave whose outputs are linear in its
+    inputs (a linear contact law) this changes nothing but round-off: a receiver's
+    linearisation ``F(x_n-1) + J (x - x_n-1)`` already equals ``F(x)``. For a saturating law it
+    removes the one-step delay of the contact force on the wheelset's state, which Jacobi
+    extrapolates over two steps (docs/coupling.md).
+    """
+
+    name = "jacobi-feedthrough"
+
+    def setup(self, system):
+        targets = {d for ds in system.feedthrough_graph().values() for d in ds}
+        self.fresh = [n for n in system.evaluation_order() if n in targets]
+
+    def step(self, system, t, h):
+        for inst in self.fresh:
+            system.write_inputs(inst)
+            system.read_outputs(inst)
+        return super().step(system, t, h)
 
 
 class GaussSeidel(Algorithm):
@@ -236,7 +267,8 @@ class StepDoubling(Algorithm):
         return (done // self.unit) * h
 
 
-ALGORITHMS = {"jacobi": Jacobi, "gauss-seidel": GaussSeidel, "adaptive": StepDoubling}
+ALGORITHMS = {"jacobi": Jacobi, "jacobi-feedthrough": JacobiFeedthrough, "gauss-seidel": GaussSeidel,
+              "adaptive": StepDoubling}
 
 
 def make_algorithm(name: str, **options) -> Algorithm:

@@ -300,7 +300,7 @@ def _validate(ssp, v_lo, v_hi, tol, n_grid, offset, periods, transient_s, max_ru
 
 def cosim_critical_speed(ssp, v_lo: float, v_hi: float, *, tol: float = 0.02, n_grid: int | None = None,
                          grid: str = "geometric", offset: float = 0.002, step: float = 1e-3,
-                         algorithm: str = "jacobi", contact: str | None = None, periods: float = 3.0,
+                         algorithm: str = "auto", contact: str | None = None, periods: float = 3.0,
                          transient_s: float = 1.0, pilot_s: float = 4.0, min_run_s: float = 2.0,
                          max_run_s: float = 60.0, max_efolds: float = 10.0, max_runs: int = 24,
                          fs: float = 100.0, progress=None) -> dict:

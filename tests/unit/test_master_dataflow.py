@@ -1,6 +1,8 @@
 """What each algorithm hands to each slave, checked exactly with recording in-memory slaves.
 
 Jacobi: every input at step n is the other slave's output at the end of step n-1.
+Jacobi with feed-through: the same, except that a direct-feedthrough slave's outputs are
+re-evaluated at t_n on its inputs of t_n before anything steps.
 Gauss-Seidel: the output of the same step for the slaves ordered before, of step n-1 for
 those after. Adaptive: after a rejection, the retried step starts from exactly the state,
 the inputs and the exchanged values of the rejected one.
@@ -10,7 +12,7 @@ import pytest
 
 from master_fakes import Recorder
 
-from cosim.master import CoSystem, Execution, GaussSeidel, Jacobi, StepDoubling
+from cosim.master import CoSystem, Execution, GaussSeidel, Jacobi, JacobiFeedthrough, StepDoubling
 from cosim.master.ssp import Connection
 
 H, N = 0.01, 12
@@ -45,6 +47,33 @@ def test_jacobi_inputs_are_the_outputs_of_the_previous_step():
         for n in range(1, N):
             assert calls[n].t == pytest.approx(n * H, abs=1e-15)
             assert calls[n].inputs["u"] == up[n - 1].outputs["y"], (name, n)
+
+
+def test_jacobi_feedthrough_hands_outputs_consistent_at_the_communication_point():
+    """a (no feedthrough) -> b (y = s + 0.5 u) -> a: before step n, b's output is re-evaluated on
+    a's output of t_n, so a steps with b's state of t_n AND a's own output of t_n fed through;
+    b's input is Jacobi's (a's output at the end of step n-1)."""
+    a = Recorder("a", ["u"], ["y"], s0=1.0)
+    b = Recorder("b", ["u"], ["y"], s0=2.0, rate=5.0, feed=0.5)
+    system = CoSystem({"a": a, "b": b}, [Connection("a", "y", "b", "u"), Connection("b", "y", "a", "u")])
+    algo = JacobiFeedthrough()
+    Execution(system, algo, step=H).run(N * H)
+    assert algo.fresh == ["b"]
+    for n in range(1, N):
+        a_out = a.calls[n - 1].outputs["y"]
+        assert b.calls[n].inputs["u"] == a_out
+        assert a.calls[n].inputs["u"] == b.calls[n].state * 1.0 + 0.5 * a_out
+        assert a.calls[n].inputs["u"] != b.calls[n - 1].outputs["y"]       # what Jacobi would hand
+
+
+def test_jacobi_feedthrough_without_feedthrough_is_jacobi():
+    plain, fed = ring(), ring()
+    Execution(plain, Jacobi(), step=H).run(N * H)
+    algo = JacobiFeedthrough()
+    Execution(fed, algo, step=H).run(N * H)
+    assert algo.fresh == []
+    for n in plain.names:
+        assert [c.outputs for c in plain.slaves[n].calls] == [c.outputs for c in fed.slaves[n].calls]
 
 
 def test_gauss_seidel_inputs_follow_the_order():
