@@ -54,7 +54,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_SSP = ROOT / "dist" / "MetroVehicle.ssp"
 
-TARGETS = {"rtf": 5.0, "fmpy": 1.3, "libcosim": 1.0}
+TARGETS = {"rtf": 10.0, "fmpy": 1.3, "libcosim": 1.0, "raw": 1.1}
 
 
 # ---- our master --------------------------------------------------------------------------------
@@ -98,15 +98,15 @@ def run_master(ssp: Path, stop: float, h: float) -> dict:
 
 
 # ---- bare hand-written FMPy loop ---------------------------------------------------------------
-def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
-    """What a user would write with FMPy: one FMU2Slave per component, value references
-    looked up once, setReal / doStep / getReal per FMU per step (Jacobi)."""
+def _fmpy_instances(ssp: Path):
+    """One initialised FMU2Slave per component and the Jacobi data flow of the SSP's
+    connections: per component its connected outputs (in order of first use) and, per input,
+    the (component, position) of the output driving it."""
     from fmpy import extract, read_model_description
     from fmpy.fmi2 import FMU2Slave
 
     from cosim.master.ssp import read_ssp
 
-    t0 = time.perf_counter()
     desc = read_ssp(ssp)
     names = [c.name for c in desc.components]
     fmus, mds = {}, {}
@@ -115,7 +115,6 @@ def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
         fmus[c.name] = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(c.source)),
                                  modelIdentifier=md.coSimulation.modelIdentifier, instanceName=c.name)
     var = {n: {v.name: v for v in mds[n].modelVariables} for n in names}
-    # outputs read per FMU: every connected output, in order of first use
     out_names = {n: [] for n in names}
     for c in desc.connections:
         if c.start_connector not in out_names[c.start]:
@@ -125,10 +124,15 @@ def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
     in_vrs = {n: [] for n in names}
     in_src = {n: [] for n in names}
     for c in desc.connections:
-        assert c.factor == 1.0 and c.offset == 0.0, "the bare loop assumes identity connections"
+        assert c.factor == 1.0 and c.offset == 0.0, "the bare loops assume identity connections"
         in_vrs[c.end].append(var[c.end][c.end_connector].valueReference)
         in_src[c.end].append((c.start, pos[c.start][c.start_connector]))
-    t1 = time.perf_counter()
+    return desc, names, fmus, var, out_names, out_vrs, in_vrs, in_src
+
+
+def _fmpy_initialise(desc, names, fmus, var, out_vrs, in_vrs, in_src) -> dict:
+    """Instantiate, apply the bindings, propagate start values (as the master does), leave
+    initialisation; returns the outputs after it."""
     for c in desc.components:
         fmu = fmus[c.name]
         fmu.instantiate()
@@ -156,8 +160,16 @@ def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
             break
     for n in names:
         fmus[n].exitInitializationMode()
-    out = {n: fmus[n].getReal(out_vrs[n]) for n in names}
+    return {n: fmus[n].getReal(out_vrs[n]) for n in names}
 
+
+def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
+    """What a user would write with FMPy: one FMU2Slave per component, value references
+    looked up once, setReal / doStep / getReal per FMU per step (Jacobi)."""
+    t0 = time.perf_counter()
+    desc, names, fmus, var, out_names, out_vrs, in_vrs, in_src = _fmpy_instances(ssp)
+    t1 = time.perf_counter()
+    out = _fmpy_initialise(desc, names, fmus, var, out_vrs, in_vrs, in_src)
     plan = [(fmus[n], in_vrs[n], in_src[n], out_vrs[n], n) for n in names]
     steps = int(round(stop / h))
     t2, c2 = time.perf_counter(), time.process_time()
@@ -176,6 +188,74 @@ def run_fmpy_loop(ssp: Path, stop: float, h: float) -> dict:
         fmu.freeInstance()
     t4 = time.perf_counter()
     final = {f"{n}.{v}": out[n][i] for n in names for i, v in enumerate(out_names[n])}
+    return {"load": t1 - t0, "init": t2 - t1, "loop": t3 - t2, "cpu": c3 - c2, "free": t4 - t3, "steps": steps,
+            "final": final}
+
+
+def _jacobi_layout(names, out_vrs, in_src):
+    """The outputs of all components in one vector: each component's slice of it and, per
+    component, the positions in it that feed its inputs (in input order)."""
+    import numpy as np
+
+    offset, o = {}, 0
+    for n in names:
+        offset[n] = o
+        o += len(out_vrs[n])
+    gather = {n: np.array([offset[s] + k for s, k in in_src[n]], dtype=np.intp) for n in names}
+    return o, offset, gather
+
+
+def run_raw_fmi(ssp: Path, stop: float, h: float) -> dict:
+    """The FMUs' code plus the FMI boundary and nothing else: the same Jacobi data flow
+    through the raw ctypes functions FMPy loaded (``fmi2SetReal``/``fmi2DoStep``/
+    ``fmi2GetReal``), value-reference and value arrays allocated once, every output read
+    straight into one numpy vector, inputs gathered from it with one ``take`` per FMU, the
+    status checked inline. No master in between: what any master of these FMUs in this
+    process pays at least (the floor plus the boundary)."""
+    import ctypes
+
+    import numpy as np
+
+    t0 = time.perf_counter()
+    desc, names, fmus, var, out_names, out_vrs, in_vrs, in_src = _fmpy_instances(ssp)
+    t1 = time.perf_counter()
+    out = _fmpy_initialise(desc, names, fmus, var, out_vrs, in_vrs, in_src)
+    n_out, offset, gather = _jacobi_layout(names, out_vrs, in_src)
+    Y = np.zeros(n_out)
+    sets, steps_, gets = [], [], []
+    for n in names:
+        f, comp = fmus[n]._functions, ctypes.c_void_p(fmus[n].component)
+        Y[offset[n]:offset[n] + len(out_vrs[n])] = out[n]
+        if in_vrs[n]:
+            buf = np.zeros(len(in_vrs[n]))
+            sets.append((f["fmi2SetReal"], comp, (ctypes.c_uint * len(in_vrs[n]))(*in_vrs[n]), len(in_vrs[n]),
+                         buf.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), buf, gather[n]))
+        steps_.append((f["fmi2DoStep"], comp))
+        if out_vrs[n]:
+            view = Y[offset[n]:offset[n] + len(out_vrs[n])]
+            gets.append((f["fmi2GetReal"], comp, (ctypes.c_uint * len(out_vrs[n]))(*out_vrs[n]), len(out_vrs[n]),
+                         view.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
+    take = Y.take
+    steps = int(round(stop / h))
+    t2, c2 = time.perf_counter(), time.process_time()
+    for i in range(steps):
+        t = i * h
+        for fn, comp, vr, k, ptr, buf, idx in sets:
+            take(idx, out=buf, mode="clip")
+            if fn(comp, vr, k, ptr) > 1:
+                raise RuntimeError("fmi2SetReal failed")
+        for fn, comp in steps_:
+            if fn(comp, t, h, 1) > 1:
+                raise RuntimeError("fmi2DoStep failed")
+        for fn, comp, vr, k, ptr in gets:
+            if fn(comp, vr, k, ptr) > 1:
+                raise RuntimeError("fmi2GetReal failed")
+    t3, c3 = time.perf_counter(), time.process_time()
+    for fmu in fmus.values():
+        fmu.terminate()
+        fmu.freeInstance()
+    t4 = time.perf_counter()
+    final = {f"{n}.{v}": float(Y[offset[n] + i]) for n in names for i, v in enumerate(out_names[n])}
     return {"load": t1 - t0, "init": t2 - t1, "loop": t3 - t2, "cpu": c3 - c2, "free": t4 - t3, "steps": steps,
             "final": final}
 
@@ -279,31 +359,41 @@ def run_python_floor(ssp: Path, stop: float, h: float) -> dict:
     for n in names:
         objs[n].exit_initialization_mode()
     out = {n: objs[n].get_real(out_vrs[n]) for n in names}
-    plan = [(objs[n], in_vrs[n], in_src[n], out_vrs[n], n) for n in names]
+    import numpy as np
+
+    n_out, offset, gather = _jacobi_layout(names, out_vrs, in_src)
+    Y = np.zeros(n_out)
+    for n in names:
+        Y[offset[n]:offset[n] + len(out_vrs[n])] = out[n]
+    # the lists pythonfmu's C++ layer would build, from one output vector (as the raw loop)
+    sets = [(objs[n].set_real, in_vrs[n], gather[n]) for n in names if in_vrs[n]]
+    stepping = [objs[n].do_step for n in names]
+    gets = [(objs[n].get_real, out_vrs[n], slice(offset[n], offset[n] + len(out_vrs[n]))) for n in names]
+    take = Y.take
     steps = int(round(stop / h))
     t2, c2 = time.perf_counter(), time.process_time()
     for i in range(steps):
         t = i * h
-        for o, ivr, src, _, _ in plan:
-            if ivr:
-                o.set_real(ivr, [out[s][k] for s, k in src])
-        for o, _, _, _, _ in plan:
-            if not o.do_step(t, h):
+        for set_real, ivr, idx in sets:
+            set_real(ivr, take(idx).tolist())
+        for do_step in stepping:
+            if not do_step(t, h):
                 raise RuntimeError("do_step rejected")
-        for o, _, _, ovr, n in plan:
-            out[n] = o.get_real(ovr)
+        for get_real, ovr, sl in gets:
+            Y[sl] = get_real(ovr)
     t3, c3 = time.perf_counter(), time.process_time()
     for o in objs.values():
         o.terminate()
     t4 = time.perf_counter()
-    final = {f"{n}.{v}": out[n][i] for n in names for i, v in enumerate(out_names[n])}
+    final = {f"{n}.{v}": float(Y[offset[n] + i]) for n in names for i, v in enumerate(out_names[n])}
     return {"load": t1 - t0, "init": t2 - t1, "loop": t3 - t2, "cpu": c3 - c2, "free": t4 - t3, "steps": steps,
             "final": final}
 
 
-RUNNERS = {"master": run_master, "fmpy": run_fmpy_loop, "libcosim": run_libcosim, "floor": run_python_floor}
+RUNNERS = {"master": run_master, "fmpy": run_fmpy_loop, "libcosim": run_libcosim, "floor": run_python_floor,
+           "raw": run_raw_fmi}
 LABELS = {"master": "our master (Jacobi)", "fmpy": "bare FMPy loop", "libcosim": "libcosim",
-          "floor": "FMU Python code alone"}
+          "floor": "FMU Python code alone", "raw": "raw FMI calls"}
 
 
 # ---- profile ------------------------------------------------------------------------------------
@@ -491,8 +581,9 @@ def main(argv=None) -> int:
     which = [k for k in RUNNERS if not (k == "libcosim" and a.no_libcosim)]
     try:
         load = os.getloadavg()[0]
+        load_text = "load average {:.2f} {:.2f} {:.2f}".format(*os.getloadavg())
     except OSError:
-        load = float("nan")
+        load, load_text = float("nan"), "load average unknown"
 
     # warm-up: imports, first loading of the FMUs' Python modules, numpy caches
     for k in which:
@@ -525,26 +616,31 @@ def main(argv=None) -> int:
           "  + free. The ratios below use us/step.")
 
     mm = results["master"][-1]["final"]
-    for k in ("fmpy", "floor"):
+    for k in ("fmpy", "raw", "floor"):
         fm = results[k][-1]["final"]
         common = [n for n in fm if n in mm]
         diff = max(abs(fm[n] - mm[n]) / max(1.0, abs(mm[n])) for n in common)
         print(f"{'check:' if k == 'fmpy' else '      '} {LABELS[k]} vs our master after {a.stop:g} s, "
               f"{len(common)} connected outputs: max |difference| / max(1, |value|) = {diff:.2e}")
-    fl = per_step["floor"]
-    print(f"\nfloor: the FMUs' Python code alone takes {1e6 * fl:.0f} us/step ({1e6 * cpu_step['floor']:.0f} us CPU): "
-          f"real-time factor at most {a.step / fl:.2f} for any\nmaster driving these FMUs in-process "
-          f"(target {TARGETS['rtf']:g}); our master adds {1e6 * (per_step['master'] - fl):.0f} us/step "
-          f"(FMI boundary + master), the bare FMPy loop {1e6 * (per_step['fmpy'] - fl):.0f}.")
+    fl, raw, ms = per_step["floor"], per_step["raw"], per_step["master"]
+    print(f"\nper-step cost split (wall, medians; at the start {load_text}, now "
+          "{:.2f} {:.2f} {:.2f}):".format(*os.getloadavg()))
+    print(f"  FMUs' own code (floor)           {1e6 * fl:7.1f} us  {100 * fl / ms:5.1f} %")
+    print(f"  FMI boundary (raw FMI - floor)   {1e6 * (raw - fl):7.1f} us  {100 * (raw - fl) / ms:5.1f} %")
+    print(f"  our master (master - raw FMI)    {1e6 * (ms - raw):7.1f} us  {100 * (ms - raw) / ms:5.1f} %")
+    print(f"  total, our master                {1e6 * ms:7.1f} us  (real-time factor at most {a.step / raw:.2f} "
+          "for any master of these FMUs in this process)")
 
-    rtf = a.step / per_step["master"]
+    rtf = a.step / ms
     rows = [("1. real-time factor, our master, Jacobi", rtf, f">= {TARGETS['rtf']:g}", rtf >= TARGETS["rtf"])]
-    r2 = per_step["master"] / per_step["fmpy"]
+    r2 = ms / per_step["fmpy"]
     rows.append(("2. wall: our master / bare FMPy loop", r2, f"<= {TARGETS['fmpy']:g}", r2 <= TARGETS["fmpy"]))
     if "libcosim" in which:
-        r3 = per_step["master"] / per_step["libcosim"]
+        r3 = ms / per_step["libcosim"]
         rows.append(("3. wall: our master / libcosim", r3, f"< {TARGETS['libcosim']:g}", r3 < TARGETS["libcosim"]))
-    print(f"\n{'ratio (issue 4)':42s} {'value':>7s} {'target':>8s}  met?")
+    r4 = ms / raw
+    rows.append(("4. wall: our master / (floor + boundary)", r4, f"<= {TARGETS['raw']:g}", r4 <= TARGETS["raw"]))
+    print(f"\n{'ratio (issues 4 and 12)':42s} {'value':>7s} {'target':>8s}  met?")
     for label, value, target, ok in rows:
         print(f"{label:42s} {value:7.2f} {target:>8s}  {'yes' if ok else 'NO'}")
 

@@ -407,11 +407,13 @@ class BogieSlave(VehicleSlave):
 
 
 class _PackedStep:
-    """Mixin for bodies with a packed step: one gather of the inputs, one scatter of the outputs."""
+    """Mixin for bodies with a packed step: one gather of the inputs, one mat-vec in the body,
+    one scatter of what changed (the body's step result, ``step_map``); every output is
+    written in ``_publish`` at set-up."""
 
     def step(self, t, h):
-        self.body.step_packed(t, h, self.values[self.i_packed])
-        self._publish()
+        src, dst = self.step_map
+        self.values[dst] = self.body.step_packed(t, h, self.values[self.i_packed])[src]
 
     def _publish(self):
         self.write_vector(self.body.output_vector())
@@ -437,7 +439,7 @@ class TrailerBogieSlave(_PackedStep, BogieSlave):
         wheelsets = [[g["F0"], g["J"], g["lin"], iJ, ilin, irail]
                      for g, (iJ, ilin, irail) in zip(self.contacts_in, self.rails_in)]
         self.i_packed = np.concatenate(car + sum(wheelsets, []))
-        self.out_map = None
+        self.out_map = self.step_map = None
 
     def make_body(self, pset, V, y0):
         from cosim.physics.trailer_bogie import TrailerBogie
@@ -450,9 +452,9 @@ class TrailerBogieSlave(_PackedStep, BogieSlave):
     def setup(self):
         self.body = self.make_body(self.pset(), self.get("V"), self.get("y0_wheelset1"))
         self.out_map = self.vector_map(self.body.output_labels())
+        self.step_map = self.vector_map(self.body.step_output_labels())
         self.body.initialize_packed(self.values[self.i_packed])
         self._publish()
-
 
 
 class PowerBogieSlave(BogieSlave):
@@ -495,7 +497,7 @@ class CarBodySlave(_PackedStep, VehicleSlave):
         self.i_packed = self.span(sum((c.flat(c.force_interface(f"{b}.secondary", c.SECONDARY_F, c.CARBODY_Q))
                                        for b in ("bogie1", "bogie2")), []))
         self.body = None
-        self.out_map = None
+        self.out_map = self.step_map = None
         self.state_attrs = ["body"]
 
     def setup(self):
@@ -503,7 +505,7 @@ class CarBodySlave(_PackedStep, VehicleSlave):
         p = _params.load("metro").with_values({n: self.get(n) for n in ("m_c", "I_cx", "I_cy", "I_cz")},
                                               origin="FMU CarBody parameters")
         self.body = CarBody(p)
-        self.out_map = self.vector_map(self.body.output_labels())
+        self.out_map = self.step_map = self.vector_map(self.body.output_labels())
         self.body.initialize_packed(self.values[self.i_packed])
         self._publish()
 

@@ -62,7 +62,8 @@ class CarBody:
             self._x[N_DOF:] = qdot0
         self.acceleration = np.zeros(N_DOF)
         self._integrator = AffineExponential()
-        self._maps_key = self._maps = None
+        self._maps_key = self._maps = self._fused = None
+        self._z = None        # [x; u] of the fused step
 
     # ---- state ----------------------------------------------------------------------
     @property
@@ -131,17 +132,29 @@ class CarBody:
         """:meth:`initialize` from a packed input (see :meth:`unpack`)."""
         self.initialize(self.unpack(u))
 
-    def step_packed(self, t: float, h: float, u: np.ndarray) -> None:
-        """:meth:`step` for the packed input ``u`` (see :meth:`unpack`), in two mat-vecs.
+    def step_packed(self, t: float, h: float, u: np.ndarray) -> np.ndarray:
+        """:meth:`step` for the packed input ``u`` (see :meth:`unpack`), in one mat-vec.
 
-        For given Jacobians ``J`` the forcing is linear in ``u``; the maps are rebuilt only
-        when a Jacobian entry changes (never with the trailer bogies: their ``J`` is constant).
+        For given Jacobians ``J`` the forcing is linear in ``u``, and so are the new state and
+        acceleration: ``[x(h), q''(h)] = G [x; u]``. ``G`` is rebuilt only when a Jacobian
+        entry or ``h`` changes (never with the trailer bogies: their ``J`` is constant).
+
+        Returns
+        -------
+        ndarray (15,)
+            :meth:`output_vector` after the step (state and acceleration are views of it).
         """
         check_step(self.name, self.time, t, h)
-        Phi, K, A, R = self._step_maps(u, h)
-        self._x = Phi @ self._x + K @ u
-        self.acceleration = A[N_DOF:] @ self._x + R[N_DOF:] @ u
+        G = self._fused_map(u, h)
+        z = self._z
+        if z is None or z.size != 2 * N_DOF + u.size:
+            z = self._z = np.zeros(2 * N_DOF + u.size)
+        z[:2 * N_DOF] = self._x
+        z[2 * N_DOF:] = u
+        y = G @ z
+        self._x, self.acceleration = y[:2 * N_DOF], y[2 * N_DOF:]
         self.time = t + h
+        return y
 
     def _step_maps(self, u: np.ndarray, h: float):
         blocks = u.reshape(-1, IFACE_SIZE)
@@ -151,7 +164,18 @@ class CarBody:
             A, L0, L1 = self._forcing_maps(blocks)
             Phi, K, R = self._integrator.input_maps(A, h, L0, L1)
             self._maps, self._maps_key = (Phi, K, A, R), key
+            self._fused = None
         return self._maps
+
+    def _fused_map(self, u: np.ndarray, h: float) -> np.ndarray:
+        """``G`` with ``[x(h), q''(h)] = G [x; u]`` for the Jacobians in ``u``."""
+        Phi, K, A, R = self._step_maps(u, h)
+        if self._fused is None:
+            Gx = np.hstack([Phi, K])                     # x(h) = Phi x + K u
+            Ga = A[N_DOF:] @ Gx
+            Ga[:, 2 * N_DOF:] += R[N_DOF:]               # q''(h) = (A x(h) + R u)[5:]
+            self._fused = np.vstack([Gx, Ga])
+        return self._fused
 
     def _forcing_maps(self, blocks: np.ndarray):
         """``(A, L0, L1)`` with ``b0 = L0 u``, ``b1 = L1 u`` of :meth:`affine_system` for the

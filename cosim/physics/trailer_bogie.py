@@ -49,6 +49,9 @@ N_CAR = len(COORDS)                                   # 5
 PACKED_CAR = 3 * N_CAR
 PACKED_CONTACT = (("F0", 4), ("J", 32), ("lin", 8), ("J_u", 16), ("lin_u", 4), ("u", 6))
 PACKED_SIZE = PACKED_CAR + len(WHEELSETS) * sum(n for _, n in PACKED_CONTACT)
+#: entries of :meth:`TrailerBogie.step_packed`'s result and where the car input sits in it
+N_STEP_OUT = 3 * N_DOF + 2 * N_CAR + 2 * len(SECONDARY_FORCES)
+_Y_CAR_LIN = slice(3 * N_DOF, 3 * N_DOF + 2 * N_CAR)
 
 
 def packed_slices() -> list[dict]:
@@ -167,7 +170,8 @@ class TrailerBogie:
         # where the contact Jacobians sit in the packed input: the step maps depend on them only
         self._jacobian_pos = np.concatenate([np.arange(PACKED_SIZE)[b[k]] for b in self._packed
                                              for k in ("J", "J_u")])
-        self._maps_key = self._maps = None
+        self._maps_key = self._maps = self._fused = None
+        self._z = np.zeros(2 * N_DOF + PACKED_SIZE)   # [x; u] of the fused step
 
     # ---- geometry and elements ------------------------------------------------------
     def _body_slices(self) -> dict:
@@ -433,19 +437,41 @@ class TrailerBogie:
         q, qd, contacts, qdd = self.unpack(u)
         self.initialize(q, qd, contacts, qdd)
 
-    def step_packed(self, t: float, h: float, u: np.ndarray) -> None:
-        """:meth:`step` for the packed input ``u`` (see :meth:`unpack`), in two mat-vecs.
+    def step_packed(self, t: float, h: float, u: np.ndarray) -> np.ndarray:
+        """:meth:`step` for the packed input ``u`` (see :meth:`unpack`), in one mat-vec.
 
         For given contact Jacobians everything the step needs (car body extrapolation,
-        re-based contact forces, their rates) is linear in ``u``; the maps are rebuilt only
-        when a Jacobian entry of ``u`` changes (never, with the linear contact).
+        re-based contact forces, their rates) is linear in ``u``, and so is everything the
+        bogie publishes at the end of the step: ``y = G [x; u]`` (:meth:`step_output_labels`)
+        gives the new state, its rate and the secondary interface's varying entries at
+        once. ``G`` is rebuilt only when a Jacobian entry of ``u`` or ``h`` changes (never,
+        with the linear contact).
+
+        Returns
+        -------
+        ndarray (:data:`N_STEP_OUT`,)
+            The step's outputs in :meth:`step_output_labels` order (the state and rate are
+            views of it: do not modify it).
         """
         check_step("trailer bogie", self.time, t, h)
-        Phi, K, A, R = self._step_maps(u, h)
-        self._x = Phi @ self._x + K @ u
-        self._rate = A @ self._x + R @ u
-        self._car_lin = u[:2 * N_CAR] + u[N_CAR:3 * N_CAR] * h      # as in step(): xc + xcd h
+        G = self._fused_map(u, h)
+        z = self._z
+        z[:2 * N_DOF] = self._x
+        z[2 * N_DOF:] = u
+        y = G @ z
+        self._x, self._rate = y[:2 * N_DOF], y[N_DOF:3 * N_DOF]
+        self._car_lin = y[_Y_CAR_LIN]
         self.time = t + h
+        return y
+
+    def step_output_labels(self) -> list[str]:
+        """Names of :meth:`step_packed`'s result: ``[q, q_dot, q_ddot]`` of the 13 DOF, then
+        the secondary interface's ``lin`` (10), ``F0`` (5) and ``Fdot`` (5); its ``J`` is
+        constant and not in it."""
+        names = interface_names("secondary", SECONDARY_FORCES, COORDS)
+        n_f, n_j = len(SECONDARY_FORCES), len(SECONDARY_FORCES) * 2 * N_CAR
+        return (self.labels + [f"{l}_dot" for l in self.labels] + [f"{l}_ddot" for l in self.labels]
+                + names[n_f + n_j:n_f + n_j + 2 * N_CAR] + names[:n_f] + names[-n_f:])
 
     def _step_maps(self, u: np.ndarray, h: float):
         # the bits of the Jacobians: any change, even of a sign of zero, rebuilds
@@ -454,7 +480,23 @@ class TrailerBogie:
             A, L0, L1 = self._forcing_maps(u)
             Phi, K, R = self._integrator.input_maps(A, h, L0, L1)
             self._maps, self._maps_key = (Phi, K, A, R), key
+            self._fused = None
         return self._maps
+
+    def _fused_map(self, u: np.ndarray, h: float) -> np.ndarray:
+        """``G`` with ``[x(h), x'(h)[13:], car_lin, F0, Fdot] = G [x; u]`` for the Jacobians in ``u``."""
+        Phi, K, A, R = self._step_maps(u, h)
+        if self._fused is None:
+            n = 2 * N_DOF
+            Gx = np.hstack([Phi, K])                                   # x(h) = Phi x + K u
+            Gr = A @ Gx
+            Gr[:, n:] += R                                             # x'(h) = A x(h) + R u
+            Gc = np.zeros((2 * N_CAR, n + PACKED_SIZE))                # car_lin = u_q + h u_qdot
+            Gc[:, n:n + 2 * N_CAR] = np.eye(2 * N_CAR)
+            Gc[:, n + N_CAR:n + 3 * N_CAR] += h * np.eye(2 * N_CAR)
+            cc, cb = self._jac["cc"], self._jac["cb"]
+            self._fused = np.vstack([Gx, Gr[N_DOF:], Gc, cc @ Gc + cb @ Gx, cb @ Gr])
+        return self._fused
 
     def _forcing_maps(self, u: np.ndarray):
         """``(A, L0, L1)`` with ``b0 = L0 u``, ``b1 = L1 u`` of :meth:`affine_system` for the
