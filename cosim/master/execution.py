@@ -244,6 +244,9 @@ class Execution:
         for inst in sys.names:
             sys.slaves[inst].exit_initialization()
         sys.read_all()
+        resend = getattr(sys, "resend_inputs", None)   # the first step sends every input
+        if resend is not None:
+            resend()
 
     def algorithm_order(self):
         try:

@@ -23,6 +23,7 @@ import numpy as np
 
 from cosim.errors import ConfigurationError
 from cosim.fmi.units import BASE_UNITS, UnitError, base_exponents, exponent_vector
+from cosim.master.slave import PortBlock
 
 TYPES = ("Real", "Integer", "Boolean", "String")
 _INT32 = (-2**31, 2**31 - 1)
@@ -232,6 +233,7 @@ class CoSystem:
             ins[c.end].append((c.end_connector, index.get(src, sindex.get(src)), c.factor * scale,
                                c.factor * shift + c.offset))
         self._write_list = []
+        self._real_writes, self._other_writes = [], []   # (inst, write, block, idx, fac, off) / (inst, write)
         for inst in self.names:
             rows = {r[0]: r for r in ins.get(inst, [])}
             real, discrete, text = self._groups(inst, list(rows))
@@ -239,12 +241,16 @@ class CoSystem:
                 if names:
                     blk = self.slaves[inst].block(names)
                     sel = [rows[n] for n in names]
-                    self._write_list.append((inst, self._writer(
-                        blk, np.array([r[1] for r in sel], dtype=int), np.array([r[2] for r in sel]),
-                        np.array([r[3] for r in sel]))))
+                    idx, fac = np.array([r[1] for r in sel], dtype=int), np.array([r[2] for r in sel])
+                    off = np.array([r[3] for r in sel])
+                    write = self._writer(blk, idx, fac, off)
+                    self._write_list.append((inst, write))
+                    (self._real_writes if names is real else self._other_writes).append(
+                        (inst, write, blk, idx, fac, off) if names is real else (inst, write))
             if text:
-                self._write_list.append((inst, self._string_writer(self.slaves[inst].block(text),
-                                                                   [rows[n][1] for n in text])))
+                write = self._string_writer(self.slaves[inst].block(text), [rows[n][1] for n in text])
+                self._write_list.append((inst, write))
+                self._other_writes.append((inst, write))
         self.slave_list = [self.slaves[inst] for inst in self.names]
         self._readers = {i: [f for j, f in self._read_list if j == i] for i in self.names}
         self._writers = {i: [f for j, f in self._write_list if j == i] for i in self.names}
@@ -252,6 +258,7 @@ class CoSystem:
         #: what an error estimate compares: the state-like Real outputs, else every Real one
         self.error_mask = self.state_mask if self.state_mask.any() else self.real_mask
         self._write_all = [f for _, f in self._write_list]
+        self._start_quiet()
 
     def _string_reader(self, blk, o: int):
         def read():
@@ -268,9 +275,13 @@ class CoSystem:
         return self.Y.copy(), list(self.S)
 
     def restore(self, snap) -> None:
-        """Put back the values of :meth:`snapshot` (in place: readers hold views of ``Y``)."""
+        """Put back the values of :meth:`snapshot` (in place: readers hold views of ``Y``).
+
+        Every input is sent again at the next write: the FMU states restored with it hold
+        the inputs of the snapshot, not the last ones sent."""
         self.Y[:] = snap[0]
         self.S[:] = snap[1]
+        self.resend_inputs()
 
     def _reader(self, blk, o: int):
         """A function reading the block into ``Y[o:o+n]`` (None if the block is empty)."""
@@ -309,6 +320,86 @@ class CoSystem:
                 send()
         return write
 
+    # ---- sending only what changed (write_all) ----------------------------------------------
+    #: write_all calls that send everything and watch which outputs keep their bits
+    WARMUP = 3
+
+    def _start_quiet(self) -> None:
+        """Reset the quiet-input plan (prepare): warm up again."""
+        self._learn_calls, self._prev_bits, self._stable = 0, None, None
+        self._plan = None
+        self._stale = True
+        #: times the plan was remade because a quiet input moved
+        self.replans = 0
+
+    def resend_inputs(self) -> None:
+        """Make the next :meth:`write_all` send every input again, changed or not (the FMUs'
+        inputs may have changed behind its back: FMU state restored, end of initialisation)."""
+        self._stale = True
+
+    @property
+    def quiet_inputs(self) -> int:
+        """Inputs :meth:`write_all` currently sends only when their value changes."""
+        return 0 if self._plan is None else int(self._plan["src"].size)
+
+    def _learn(self) -> None:
+        bits = self.Y.view(np.uint64)
+        if self._prev_bits is None:
+            self._prev_bits, self._stable = bits.copy(), np.ones(bits.size, dtype=bool)
+        else:
+            self._stable &= bits == self._prev_bits
+            self._prev_bits[:] = bits
+        self._learn_calls += 1
+        for write in self._write_all:
+            write()
+        self._stale = False
+        if self._learn_calls > self.WARMUP:
+            self._make_plan(self._stable)
+
+    def _make_plan(self, quiet_y: np.ndarray) -> None:
+        """Split each Real input block of an FMU slave into the inputs driven by moving
+        outputs (sent at every write) and those driven by the outputs flagged in ``quiet_y``
+        (sent when one of them changes); the quiet outputs' bits as the FMUs hold them now."""
+        fast, quiet, src = [], [], []
+        for inst, write, blk, idx, fac, off in self._real_writes:
+            still = quiet_y[idx] if isinstance(blk, PortBlock) else np.zeros(idx.size, dtype=bool)
+            if not still.any():
+                fast.append(write)
+                continue
+            moving = ~still
+            if moving.any():
+                fast.append(self._writer(self.slaves[inst].block([blk.names[i] for i in np.flatnonzero(moving)]),
+                                         idx[moving], fac[moving], off[moving]))
+            qblk = self.slaves[inst].block([blk.names[i] for i in np.flatnonzero(still)])
+            quiet.append((qblk, idx[still], fac[still], off[still], len(src), len(src) + int(still.sum())))
+            src.extend(idx[still].tolist())
+        fast += [write for _, write in self._other_writes]
+        if not quiet:
+            self._plan = {"fast": fast, "quiet": [], "src": np.zeros(0, dtype=np.intp)}
+            return
+        src = np.array(src, dtype=np.intp)
+        self._plan = {"fast": fast, "quiet": quiet, "src": src,
+                      "buf": np.empty(src.size), "last": self.Y[src].view(np.uint64).copy(), "quiet_y": quiet_y}
+        self._plan["bits"] = self._plan["buf"].view(np.uint64)
+
+    def _write_quiet(self, plan) -> None:
+        """Send the quiet blocks that changed (all after resend_inputs); an output that moved
+        is no longer quiet (the plan is remade without it)."""
+        moved = plan["bits"] != plan["last"]
+        for blk, idx, fac, off, a, b in plan["quiet"]:
+            if self._stale or moved[a:b].any():
+                values = self.Y[idx]
+                if not (np.all(fac == 1.0) and np.all(off == 0.0)):   # as _writer: bit for bit
+                    values = values * fac + off
+                blk.set(values)
+        plan["last"][:] = plan["bits"]
+        if moved.any():
+            quiet_y = plan["quiet_y"].copy()
+            quiet_y[plan["src"][moved]] = False
+            self._make_plan(quiet_y)
+            self.replans += 1
+        self._stale = False
+
     def read_outputs(self, inst: str) -> None:
         for read in self._readers[inst]:
             read()
@@ -322,8 +413,19 @@ class CoSystem:
             write()
 
     def write_all(self) -> None:
-        for write in self._write_all:
+        """Write every input; after a warm-up, inputs driven by outputs that have never
+        changed are sent only when they do (FMI 2.0 inputs keep the value last set, so the
+        FMUs receive exactly the same values; see :meth:`_make_plan`)."""
+        plan = self._plan
+        if plan is None:
+            self._learn()
+            return
+        for write in plan["fast"]:
             write()
+        if plan["quiet"]:
+            self.Y.take(plan["src"], out=plan["buf"], mode="clip")
+            if self._stale or (plan["bits"] != plan["last"]).any():
+                self._write_quiet(plan)
 
     # ---- structure ---------------------------------------------------------------------------
     def feedthrough_graph(self) -> dict:
@@ -355,3 +457,4 @@ class CoSystem:
         for n in self.names:
             visit(n, [])
         return order[::-1]
+
