@@ -97,6 +97,35 @@ class PortBlock:
             s = self.slave
             s._raw("fmi2SetReal", s._raw_set_real, s._component, self._vr, self.n, self._buf)
 
+    # The stepping loop's fast paths: one Python frame per FMI call, the ctypes function looked
+    # up on the slave at each call (it changes at instantiation and free), status as _raw.
+    def reader(self):
+        """A function doing :meth:`get` (into the bound array) without returning it."""
+        s, vr, n, buf = self.slave, self._vr, self.n, self._buf
+
+        def read():
+            try:
+                status = s._raw_get_real(s._component, vr, n, buf)
+            except Exception as exc:
+                s._raised("fmi2GetReal", exc)
+            if status > _WARNING:
+                s._fail("fmi2GetReal", status)
+        return read
+
+    def gather_writer(self, Y: np.ndarray, idx: np.ndarray):
+        """A function writing ``Y[idx]`` (valid indices, one per variable)."""
+        s, vr, n, buf, values, take = self.slave, self._vr, self.n, self._buf, self.values, Y.take
+
+        def write():
+            take(idx, out=values, mode="clip")   # "clip": numpy skips its buffered copy
+            try:
+                status = s._raw_set_real(s._component, vr, n, buf)
+            except Exception as exc:
+                s._raised("fmi2SetReal", exc)
+            if status > _WARNING:
+                s._fail("fmi2SetReal", status)
+        return write
+
 
 class TypedBlock:
     """Variables of any numeric type (Real, Integer, Boolean) as one float64 array.
@@ -248,12 +277,16 @@ class FMUSlave:
         """A raw ctypes call whose returned status is checked here (FMPy's rule)."""
         try:
             status = fn(*args)
-        except SimulationError:
-            raise
         except Exception as exc:  # a checking wrapper's FMICallException, a ctypes error
-            self._fail(call, exc)
+            self._raised(call, exc)
         if status > _WARNING:
             self._fail(call, status)
+
+    def _raised(self, call: str, exc: Exception) -> None:
+        """Re-raise a SimulationError; any other exception of a raw call becomes one."""
+        if isinstance(exc, SimulationError):
+            raise exc
+        self._fail(call, exc)
 
     def _bind_raw(self) -> None:
         """The ctypes function pointers FMPy loaded (argument and result types already set)."""
@@ -313,8 +346,13 @@ class FMUSlave:
 
     def do_step(self, t: float, h: float) -> None:
         self.time = t
-        # noSetFMUStatePriorToCurrentPoint = fmi2True, as FMU2Slave.doStep
-        self._raw("fmi2DoStep", self._raw_do_step, self._component, t, h, 1)
+        # noSetFMUStatePriorToCurrentPoint = fmi2True, as FMU2Slave.doStep; _raw inlined (hot path)
+        try:
+            status = self._raw_do_step(self._component, t, h, 1)
+        except Exception as exc:
+            self._raised("fmi2DoStep", exc)
+        if status > _WARNING:
+            self._fail("fmi2DoStep", status)
         self.time = t + h
 
     def get_state(self):

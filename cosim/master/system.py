@@ -288,6 +288,9 @@ class CoSystem:
         if not blk.n:
             return None
         view = self.Y[o:o + blk.n]
+        if isinstance(blk, PortBlock):
+            blk.bind(view)
+            return blk.reader()
         bind = getattr(blk, "bind", None)
         if bind is not None:
             bind(view)
@@ -306,9 +309,12 @@ class CoSystem:
             def write_generic():
                 blk.set(fac * Y[idx] + off)
             return write_generic
+        identity = np.all(fac == 1.0) and np.all(off == 0.0)
+        if identity and isinstance(blk, PortBlock):
+            return blk.gather_writer(Y, idx)
         values, take, send = blk.values, Y.take, blk.write
         # the indices are valid by construction; mode "clip" lets numpy skip its buffered copy
-        if np.all(fac == 1.0) and np.all(off == 0.0):
+        if identity:
             def write():
                 take(idx, out=values, mode="clip")
                 send()
