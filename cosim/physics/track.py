@@ -333,6 +333,25 @@ def apply_fade(rails, t, V: float, fade_in: float):
     return out
 
 
+def _fade_now(rails: np.ndarray, d: float, V: float, fade_in: float) -> np.ndarray:
+    """:func:`apply_fade` at one time, distance run ``d`` (m) with ``0 <= d < fade_in``, for
+    rails ``(n_wheelsets, 6)``: the same formulas on Python floats (the track FMU calls it at
+    every step of the fade-in; numpy's per-call cost on 0-d arrays dominated it)."""
+    x = min(max(d / fade_in, 0.0), 1.0)
+    w = x**3 * (10 - 15 * x + 6 * x**2)
+    if d > 0:
+        w_d = 30 * x**2 * (1 - x) ** 2 / fade_in
+        w_dd = 60 * x * (1 - x) * (1 - 2 * x) / fade_in**2
+    else:
+        w_d = w_dd = 0.0
+    u, du = rails[:, 0:2], rails[:, 2:4]
+    out = np.empty_like(rails)
+    out[:, 0:2] = w * u
+    out[:, 2:4] = w * du + V * w_d * u
+    out[:, 4:6] = w * rails[:, 4:6] + 2 * V * w_d * du + V * V * w_dd * u
+    return out
+
+
 class TrackIrregularity:
     """Lateral alignment and vertical profile under each wheelset.
 
@@ -557,8 +576,9 @@ class RailStream:
         else:
             out = np.stack([wt @ cd for wt, cd in zip(self._weights, c)], axis=1)
         out = out.reshape(-1, 6)
-        if self.track.V * self.t < self.track.fade_in:      # beyond the taper: nothing to do
-            out = apply_fade(out, self.t, self.track.V, self.track.fade_in)
+        d = self.track.V * self.t
+        if d < self.track.fade_in:      # beyond the taper: nothing to do
+            out = _fade_now(out, d, self.track.V, self.track.fade_in)
         return out
 
     def __deepcopy__(self, memo):
