@@ -357,7 +357,11 @@ class ArraySlave(Fmi2Slave):
     def do_step(self, current_time: float, step_size: float) -> bool:
         if self._fmi_retune:
             self._fmi_guarded("tune", self._fmi_tune)
-        ok = self._fmi_guarded("do_step", self.step, current_time, step_size)
+        try:   # _fmi_guarded inlined: this runs at every step of every FMU
+            ok = self.step(current_time, step_size)
+        except Exception as exc:
+            self._fmi_log_failure("do_step", exc)
+            raise
         if ok is False:
             return False
         self.time = current_time + step_size
@@ -373,14 +377,18 @@ class ArraySlave(Fmi2Slave):
         """
         try:
             return func(*args)
-        except CosimError as exc:
+        except Exception as exc:
+            self._fmi_log_failure(what, exc)
+            raise
+
+    def _fmi_log_failure(self, what: str, exc: Exception) -> None:
+        """Log a failed call (inside its ``except``): the message of our own errors once, a
+        traceback for unexpected ones."""
+        if isinstance(exc, CosimError):
             if not getattr(exc, "logged", False):
                 self.log(f"{self.instance_name}: {what} failed: {exc}", Fmi2Status.error)
-            raise
-        except Exception:
-            self.log(f"{self.instance_name}: {what} failed:\n{traceback.format_exc()}",
-                     Fmi2Status.error)
-            raise
+        else:
+            self.log(f"{self.instance_name}: {what} failed:\n{traceback.format_exc()}", Fmi2Status.error)
 
     def _fmi_tune(self) -> None:
         self._fmi_retune = False

@@ -294,8 +294,8 @@ class TrackSlave(VehicleSlave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self.i_out = self.indices([f"wheelset{k}.rail.{r}" for k in range(1, N_TRACK_WHEELSETS + 1)
-                                   for r in ("y", "z", "y_dot", "z_dot", "y_ddot", "z_ddot")])
+        self.i_out = self.span([f"wheelset{k}.rail.{r}" for k in range(1, N_TRACK_WHEELSETS + 1)
+                                for r in ("y", "z", "y_dot", "z_dot", "y_ddot", "z_ddot")])
         self.stream = None
         self.state_attrs = ["stream"]
 
