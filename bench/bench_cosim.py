@@ -205,13 +205,17 @@ def _jacobi_layout(names, out_vrs, in_src):
     return o, offset, gather
 
 
-def run_raw_fmi(ssp: Path, stop: float, h: float) -> dict:
+def run_raw_fmi(ssp: Path, stop: float, h: float, only=None) -> dict:
     """The FMUs' code plus the FMI boundary and nothing else: the same Jacobi data flow
     through the raw ctypes functions FMPy loaded (``fmi2SetReal``/``fmi2DoStep``/
     ``fmi2GetReal``), value-reference and value arrays allocated once, every output read
     straight into one numpy vector, inputs gathered from it with one ``take`` per FMU, the
     status checked inline. No master in between: what any master of these FMUs in this
-    process pays at least (the floor plus the boundary)."""
+    process pays at least (the floor plus the boundary).
+
+    ``only`` (a set of component names): every component is instantiated and initialised,
+    but only these exchange and step (the others' outputs stay as initialised); for
+    measuring what the rest of a system costs the part that runs (bench_train.py)."""
     import ctypes
 
     import numpy as np
@@ -224,8 +228,9 @@ def run_raw_fmi(ssp: Path, stop: float, h: float) -> dict:
     Y = np.zeros(n_out)
     sets, steps_, gets = [], [], []
     for n in names:
-        f, comp = fmus[n]._functions, ctypes.c_void_p(fmus[n].component)
         Y[offset[n]:offset[n] + len(out_vrs[n])] = out[n]
+    for n in (names if only is None else [m for m in names if m in only]):
+        f, comp = fmus[n]._functions, ctypes.c_void_p(fmus[n].component)
         if in_vrs[n]:
             buf = np.zeros(len(in_vrs[n]))
             sets.append((f["fmi2SetReal"], comp, (ctypes.c_uint * len(in_vrs[n]))(*in_vrs[n]), len(in_vrs[n]),

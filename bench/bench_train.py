@@ -11,6 +11,14 @@ the medians printed (BLAS on one thread, as bench_cosim.py), with the load avera
   per car (relative to one car: at most 1 means the cost grows no faster than linearly);
 - loading (SSP reading, FMU extraction) and instantiation + initialisation, per FMU.
 
+``--working-set`` adds why the cost per FMU grows: the raw FMI loop (bench_cosim.py's
+"raw FMI calls": FMU code and FMI boundary, no master) on each train, once stepping every
+car and once stepping car 1 only while the other cars' FMUs sit instantiated and
+initialised in the same process. Car 1's FMUs run the same code either way; if car 1 alone
+costs what one car costs and all cars together cost more per car, the extra is what the
+other cars' work does to car 1's (caches: every FMU instance has its own copy of its
+module's code and its own matrices), not the master.
+
 Needs ``python build_fmus.py`` (Coupler.fmu with the others); the train SSPs are written
 into ``dist/`` (``MetroTrain<n>.ssp``).
 """
@@ -25,7 +33,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from bench_cosim import _BLAS_VARS, run_master  # noqa: E402  (the same measurement as bench_cosim.py)
+from bench_cosim import _BLAS_VARS, run_master, run_raw_fmi  # noqa: E402  (the same measurement as bench_cosim.py)
 from benchutil import cpu_share, load  # noqa: E402
 
 
@@ -35,6 +43,8 @@ def main(argv=None) -> int:
     ap.add_argument("--cars", default="1,2,4")
     ap.add_argument("--stop", type=float, default=2.0)
     ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--working-set", action="store_true",
+                    help="also: raw FMI loop, all cars stepping vs car 1 alone (see the docstring)")
     args = ap.parse_args(argv)
     os.environ.update({v: "1" for v in _BLAS_VARS})     # as bench_cosim.py's default, before numpy loads
     dist = Path(args.dist)
@@ -66,7 +76,30 @@ def main(argv=None) -> int:
               f"{per_s / n / base_car:17.2f} {1e3 * med[n]['load'] / f:12.1f} {1e3 * med[n]['init'] / f:12.1f}")
     print("'vs 1 car': loop CPU per FMU / per car relative to one car: <= 1 means no faster than linear growth")
     print(f"(one busy process gets {cpu_share():.2f} CPU s per wall s right now)")
+    if args.working_set:
+        _working_set(ssps, cars, sizes, args)
     return 0
+
+
+def _working_set(ssps: dict, cars: list, sizes: dict, args) -> None:
+    """Raw FMI loop: CPU per car with every car stepping, and with car 1 alone stepping."""
+    from cosim.systems import car_instance, metro_topology
+    car1 = set(metro_topology().components)          # car 1 keeps MetroVehicle's instance names
+    assert all(car_instance(i, 1) == i for i in car1)
+    runs = {(n, k): [] for n in cars for k in ("all", "car 1")}
+    for rep in range(args.reps):
+        for n in cars[rep % len(cars):] + cars[:rep % len(cars)]:
+            for k in ("all", "car 1"):
+                r = run_raw_fmi(ssps[n], args.stop, 1e-3, only=None if k == "all" else car1)
+                runs[n, k].append(r["cpu"] / args.stop)
+    med = {key: statistics.median(v) for key, v in runs.items()}
+    base = med[cars[0], "all"] / cars[0]
+    print(f"\nraw FMI loop (FMU code + FMI boundary, no master), CPU s per simulated s, median of {args.reps} ({load()}):")
+    print(f"{'cars':>4s} {'all cars, per car':>18s} {'vs 1 car':>9s} {'car 1 alone':>12s} {'vs 1 car':>9s}")
+    for n in cars:
+        per_car, alone = med[n, "all"] / n, med[n, "car 1"]
+        print(f"{n:4d} {per_car:18.3f} {per_car / base:9.2f} {alone:12.3f} {alone / base:9.2f}")
+    print("'car 1 alone': the other cars' FMUs instantiated and initialised in the same process, not stepped")
 
 
 if __name__ == "__main__":
