@@ -63,7 +63,7 @@ class CarBody:
         self.acceleration = np.zeros(N_DOF)
         self._integrator = AffineExponential()
         self._maps_key = self._maps = self._fused = None
-        self._z = None        # [x; u] of the fused step
+        self._z = self._forcing_pos = None        # [x; u without its J entries] of the fused step
 
     # ---- state ----------------------------------------------------------------------
     @property
@@ -146,11 +146,9 @@ class CarBody:
         """
         check_step(self.name, self.time, t, h)
         G = self._fused_map(u, h)
-        z = self._z
-        if z is None or z.size != 2 * N_DOF + u.size:
-            z = self._z = np.zeros(2 * N_DOF + u.size)
+        z, pos = self._z, self._forcing_pos
         z[:2 * N_DOF] = self._x
-        z[2 * N_DOF:] = u
+        z[2 * N_DOF:] = u[pos]
         y = G @ z
         self._x, self.acceleration = y[:2 * N_DOF], y[2 * N_DOF:]
         self.time = t + h
@@ -174,7 +172,12 @@ class CarBody:
             Gx = np.hstack([Phi, K])                     # x(h) = Phi x + K u
             Ga = A[N_DOF:] @ Gx
             Ga[:, 2 * N_DOF:] += R[N_DOF:]               # q''(h) = (A x(h) + R u)[5:]
-            self._fused = np.vstack([Gx, Ga])
+            # the interfaces' J entries shape G but do not force the step: their columns are zero
+            blocks = np.arange(u.size).reshape(-1, IFACE_SIZE)
+            self._forcing_pos = np.setdiff1d(blocks, blocks[:, _J])
+            self._z = np.zeros(2 * N_DOF + self._forcing_pos.size)
+            G = np.vstack([Gx, Ga])
+            self._fused = G[:, np.concatenate([np.arange(2 * N_DOF), 2 * N_DOF + self._forcing_pos])]
         return self._fused
 
     def _forcing_maps(self, blocks: np.ndarray):

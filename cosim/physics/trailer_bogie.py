@@ -171,7 +171,9 @@ class TrailerBogie:
         self._jacobian_pos = np.concatenate([np.arange(PACKED_SIZE)[b[k]] for b in self._packed
                                              for k in ("J", "J_u")])
         self._maps_key = self._maps = self._fused = None
-        self._z = np.zeros(2 * N_DOF + PACKED_SIZE)   # [x; u] of the fused step
+        #: the entries of u that force the step (all but the Jacobians), and [x; u[those]]
+        self._forcing_pos = np.setdiff1d(np.arange(PACKED_SIZE), self._jacobian_pos)
+        self._z = np.zeros(2 * N_DOF + self._forcing_pos.size)
 
     # ---- geometry and elements ------------------------------------------------------
     def _body_slices(self) -> dict:
@@ -444,7 +446,8 @@ class TrailerBogie:
         re-based contact forces, their rates) is linear in ``u``, and so is everything the
         bogie publishes at the end of the step: ``y = G [x; u]`` (:meth:`step_output_labels`)
         gives the new state, its rate and the secondary interface's varying entries at
-        once. ``G`` is rebuilt only when a Jacobian entry of ``u`` or ``h`` changes (never,
+        once (``u`` without its Jacobian entries, which shape ``G`` but do not force the
+        step). ``G`` is rebuilt only when a Jacobian entry of ``u`` or ``h`` changes (never,
         with the linear contact).
 
         Returns
@@ -457,7 +460,7 @@ class TrailerBogie:
         G = self._fused_map(u, h)
         z = self._z
         z[:2 * N_DOF] = self._x
-        z[2 * N_DOF:] = u
+        z[2 * N_DOF:] = u[self._forcing_pos]
         y = G @ z
         self._x, self._rate = y[:2 * N_DOF], y[N_DOF:3 * N_DOF]
         self._car_lin = y[_Y_CAR_LIN]
@@ -495,7 +498,9 @@ class TrailerBogie:
             Gc[:, n:n + 2 * N_CAR] = np.eye(2 * N_CAR)
             Gc[:, n + N_CAR:n + 3 * N_CAR] += h * np.eye(2 * N_CAR)
             cc, cb = self._jac["cc"], self._jac["cb"]
-            self._fused = np.vstack([Gx, Gr[N_DOF:], Gc, cc @ Gc + cb @ Gx, cb @ Gr])
+            G = np.vstack([Gx, Gr[N_DOF:], Gc, cc @ Gc + cb @ Gx, cb @ Gr])
+            # the Jacobian entries of u shape G but do not force the step: their columns are zero
+            self._fused = G[:, np.concatenate([np.arange(n), n + self._forcing_pos])]
         return self._fused
 
     def _forcing_maps(self, u: np.ndarray):
