@@ -1,10 +1,10 @@
 """Co-simulation speed, side by side in one run (run: python bench/bench_cosim.py).
 
-Issue 4's three ratios on ``dist/MetroVehicle.ssp`` (car body, 2 trailer bogies, 4 contacts,
+Issues 4 and 12: ratios on ``dist/MetroVehicle.ssp`` (car body, 2 trailer bogies, 4 contacts,
 track: 8 pythonfmu FMUs) at a 1 ms macro step, measured on this machine in ONE process:
 
 1. real-time factor of our master (Jacobi): simulated time / wall time of the stepping loop
-   (target >= 5); loading, instantiation and initialisation are reported separately;
+   (target >= 10, issue 12; 5 in issue 4); loading, instantiation and initialisation are reported separately;
 2. our master's wall time per step over a bare hand-written FMPy loop on the same FMUs and
    connections (``FMU2Slave``, value references looked up once, ``setReal``/``getReal`` per
    FMU per step, ``doStep``, the same Jacobi data flow; target <= 1.3);
@@ -16,6 +16,12 @@ pythonfmu instantiates inside the FMUs directly (``set_real``/``do_step``/``get_
 Python lists, as pythonfmu's C++ layer calls them) with the same Jacobi data flow and no
 FMI, ctypes or master at all: the floor any master driving these FMUs in this process has
 to pay, so ``step / floor`` bounds the real-time factor.
+
+A fifth, "raw FMI calls", is the floor plus the FMI boundary and nothing else: the same
+data flow through the raw ctypes functions (``fmi2SetReal``/``fmi2DoStep``/``fmi2GetReal``,
+arrays allocated once, every input sent at every step). Issue 12's split of a step follows:
+the FMUs' own code = floor, the FMI boundary = raw - floor, our master = master - raw; and
+its targets: real-time factor >= 10, master <= 1.1 x raw (row 4).
 
 The machine is noisy: the runners are interleaved (the order rotates every
 repetition) and the median of the repetitions is reported. Every runner simulates the same
