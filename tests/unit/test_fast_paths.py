@@ -88,10 +88,13 @@ def test_packed_bogie_step_is_the_general_step(x_b):
         h = H if k < 200 else 2 * H
         u = _bogie_input(rng, J, J_u)
         general.step(t, h, *general.unpack(u))
-        packed.step_packed(t, h, u)
+        y = packed.step_packed(t, h, u)
         t += h
         if k % 50 == 0 or k == 299:
             _close(packed.output_vector(), general.output_vector())
+            # what the FMU publishes after a step: the step's own result, entry by entry
+            full = dict(zip(general.output_labels(), general.output_vector()))
+            _close(y, np.array([full[n] for n in packed.step_output_labels()]))
     _close(packed.x, general.x)
     _close(packed.rate, general.rate)
     assert packed.time == general.time
@@ -127,8 +130,9 @@ def test_packed_carbody_step_is_the_general_step():
     for k in range(200):
         u = inputs(1.0 if k < 120 else 1.5)       # a Jacobian change rebuilds the step maps
         general.step(k * H, H, general.unpack(u))
-        packed.step_packed(k * H, H, u)
+        y = packed.step_packed(k * H, H, u)
     _close(packed.output_vector(), general.output_vector())
+    _close(y, general.output_vector())        # the step's result is what the FMU publishes
     assert list(general.outputs()) == general.output_labels()
 
 
