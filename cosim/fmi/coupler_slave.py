@@ -100,7 +100,33 @@ class CouplerSlave(VehicleSlave):
         size from :meth:`outputs` (exact for a linear map) and each step is one mat-vec.
         """
         if h not in self.maps:
-            self.maps[h] = linear_jacobian(lambda u: self.outputs(u, h), self.i_in.size)
-        f0, M = self.maps[h]
+            self.maps[h] = _sparse_affine(*linear_jacobian(lambda u: self.outputs(u, h), self.i_in.size))
+        (copy_out, copy_in, copy_f0), (dense_out, dense_in, D, dense_f0) = self.maps[h]
         v = self.values
-        v[self.i_outputs] = M @ v[self.i_in] + f0
+        u = v[self.i_in]
+        out = np.empty(self.i_outputs.size)
+        out[copy_out] = u[copy_in] + copy_f0
+        out[dense_out] = D @ u[dense_in] + dense_f0
+        v[self.i_outputs] = out
+
+
+def _sparse_affine(f0: np.ndarray, M: np.ndarray):
+    """``y = M u + f0`` as copies and one small dense product.
+
+    Most of the coupler's map hands the bogies' Jacobian entries on (rows of ``M`` with a
+    single 1: ``y_i = u_k + f0_i``); the rest depends on few inputs. Split so, a step is a
+    gather, an add and a mat-vec of 44 x 70 instead of 144 x 170 (the same sums without the
+    exact zeros).
+
+    Returns
+    -------
+    (rows, cols, f0) of the copies, (rows, cols, D, f0) of the dense part.
+    """
+    nonzero = M != 0
+    single = nonzero.sum(axis=1) == 1
+    copy_rows = np.flatnonzero(single & (M.max(axis=1) == 1.0))
+    copy_cols = M[copy_rows].argmax(axis=1)
+    rest = np.setdiff1d(np.arange(M.shape[0]), copy_rows)
+    cols = np.flatnonzero(nonzero[rest].any(axis=0))
+    return ((copy_rows, copy_cols, f0[copy_rows]),
+            (rest, cols, np.ascontiguousarray(M[np.ix_(rest, cols)]), f0[rest]))
