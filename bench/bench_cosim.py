@@ -314,10 +314,14 @@ def _slave_class(fmu_path: Path, unzip: str):
     raise RuntimeError(f"{fmu_path}: no Fmi2Slave subclass in {modname}")
 
 
-def run_python_floor(ssp: Path, stop: float, h: float) -> dict:
+def run_python_floor(ssp: Path, stop: float, h: float, share_code: bool = False) -> dict:
     """The same Jacobi data flow calling the FMUs' Python slave objects directly (what
     pythonfmu's C++ layer calls: ``set_real(list, list)``, ``do_step``, ``get_real(list)``),
-    without FMI, ctypes or any master: the floor for every master driving these FMUs."""
+    without FMI, ctypes or any master: the floor for every master driving these FMUs.
+
+    ``share_code``: the instances of one FMU file share one copy of its modules (an
+    experiment for bench_train.py; every FMI tool gives each instance its own extraction
+    and therefore, with our isolated FMUs, its own copy)."""
     from fmpy import extract, read_model_description
 
     from cosim.master.ssp import read_ssp
@@ -325,11 +329,14 @@ def run_python_floor(ssp: Path, stop: float, h: float) -> dict:
     t0 = time.perf_counter()
     desc = read_ssp(ssp)
     names = [c.name for c in desc.components]
-    objs, var = {}, {}
+    objs, var, classes = {}, {}, {}
     for c in desc.components:
         md = read_model_description(str(c.source), validate=False)
         var[c.name] = {v.name: v for v in md.modelVariables}
-        cls, resources = _slave_class(c.source, extract(str(c.source)))
+        if share_code and str(c.source) in classes:
+            cls, resources = classes[str(c.source)]
+        else:
+            cls, resources = classes[str(c.source)] = _slave_class(c.source, extract(str(c.source)))
         objs[c.name] = cls(instance_name=c.name, resources=str(resources), visible=False)
     out_names = {n: [] for n in names}
     for c in desc.connections:

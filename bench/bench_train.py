@@ -17,7 +17,10 @@ car and once stepping car 1 only while the other cars' FMUs sit instantiated and
 initialised in the same process. Car 1's FMUs run the same code either way; if car 1 alone
 costs what one car costs and all cars together cost more per car, the extra is what the
 other cars' work does to car 1's (caches: every FMU instance has its own copy of its
-module's code and its own matrices), not the master.
+module's code and its own matrices), not the master. Then the FMUs' Python code alone
+(bench_cosim.py's floor) per car, with each instance's own module copy (as every FMI tool
+loads our isolated FMUs) and with one copy per FMU file shared by its instances: how much
+of the growth the code copies make.
 
 Needs ``python build_fmus.py`` (Coupler.fmu with the others); the train SSPs are written
 into ``dist/`` (``MetroTrain<n>.ssp``).
@@ -33,7 +36,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
 sys.path.insert(0, str(HERE))
-from bench_cosim import _BLAS_VARS, run_master, run_raw_fmi  # noqa: E402  (the same measurement as bench_cosim.py)
+from bench_cosim import _BLAS_VARS, run_master, run_python_floor, run_raw_fmi  # noqa: E402  (the same measurement as bench_cosim.py)
 from benchutil import cpu_share, load  # noqa: E402
 
 
@@ -100,6 +103,18 @@ def _working_set(ssps: dict, cars: list, sizes: dict, args) -> None:
         per_car, alone = med[n, "all"] / n, med[n, "car 1"]
         print(f"{n:4d} {per_car:18.3f} {per_car / base:9.2f} {alone:12.3f} {alone / base:9.2f}")
     print("'car 1 alone': the other cars' FMUs instantiated and initialised in the same process, not stepped")
+    floor = {(n, k): [] for n in cars for k in (False, True)}
+    for rep in range(args.reps):
+        for n in cars[rep % len(cars):] + cars[:rep % len(cars)]:
+            for k in (False, True):
+                floor[n, k].append(run_python_floor(ssps[n], args.stop, 1e-3, share_code=k)["cpu"] / args.stop / n)
+    fmed = {key: statistics.median(v) for key, v in floor.items()}
+    print(f"\nFMUs' Python code alone, CPU s per simulated s per car, median of {args.reps} ({load()}):")
+    print(f"{'cars':>4s} {'own module copies':>18s} {'vs 1 car':>9s} {'shared per FMU file':>20s} {'vs 1 car':>9s}")
+    for n in cars:
+        own, shared = fmed[n, False], fmed[n, True]
+        print(f"{n:4d} {own:18.3f} {own / fmed[cars[0], False]:9.2f} {shared:20.3f} "
+              f"{shared / fmed[cars[0], True]:9.2f}")
 
 
 if __name__ == "__main__":
