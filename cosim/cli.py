@@ -9,7 +9,7 @@ Two central places keep every command clean (a new subcommand gets both by using
   the command's function runs.
 * :func:`main` maps every outcome onto one line on stderr and an exit status
   (:data:`EXIT`); :func:`entry` then leaves through ``os._exit``. SIGINT and SIGTERM stop a
-  co-simulation at its next step boundary (see :func:`cosim.master.execution.interruptible`).
+  co-simulation at its next step boundary (see :func:`cosim.interrupts.interruptible`).
 """
 from __future__ import annotations
 
@@ -687,7 +687,7 @@ def _quiet_stdout() -> None:
 
 def main(argv=None) -> int:
     """Run one command; return its exit status (:data:`EXIT`). Every failure is one line on stderr."""
-    from cosim.master.execution import interruptible
+    from cosim.interrupts import interruptible
     args = None
     try:
         with interruptible():

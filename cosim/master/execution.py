@@ -16,64 +16,20 @@ long run need not hold its rows in memory (``Observer(keep=False, sinks=[...])``
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import signal
-import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from cosim.errors import ConfigurationError, DivergenceError, Interrupted
+from cosim.interrupts import _STOP, interruptible, stop_requested  # noqa: F401 (re-exported)
 from cosim.master.algorithms import Algorithm, Jacobi, ticks
 from cosim.results import Table
 
 #: rows an observer buffers before handing them to its sinks
 CHUNK_ROWS = 2048
-
-
-class _StopFlag:
-    """Signal received while a run is going (checked at step boundaries)."""
-
-    signum: int | None = None
-    active: int = 0
-
-
-_STOP = _StopFlag()
-
-
-def _handler(signum, frame):
-    _STOP.signum = signum
-    if _STOP.active == 0:    # no run to stop at a step boundary: stop here
-        raise Interrupted(None, signal.Signals(signum).name)
-
-
-@contextlib.contextmanager
-def interruptible(signals=(signal.SIGINT, signal.SIGTERM)):
-    """Route ``signals`` to the step-boundary stop while the block runs (main thread only).
-
-    Outside a running :meth:`Execution.run` such a signal raises
-    :class:`~cosim.errors.Interrupted` at once. Nested use is harmless; the previous
-    handlers are restored at the end.
-    """
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    old = {s: signal.getsignal(s) for s in signals}
-    mine = [s for s in signals if old[s] is not _handler]
-    for s in mine:
-        signal.signal(s, _handler)
-    try:
-        yield
-    finally:
-        for s in mine:
-            signal.signal(s, old[s])
-
-
-def stop_requested() -> str | None:
-    """Name of the signal that asked the running execution to stop, or None."""
-    return signal.Signals(_STOP.signum).name if _STOP.signum is not None else None
 
 
 def check_interval(start, stop) -> None:

@@ -68,3 +68,16 @@ def test_summary_writes_json_and_root_locus(capsys, tmp_path):
     for vehicle in data:
         assert (tmp_path / f"root_locus_{vehicle}.png").stat().st_size > 10_000
         assert data[vehicle]["unstable_ranges_kmh"][0][0] == pytest.approx(data[vehicle]["critical_speed_kmh"], abs=0.2)
+
+
+def test_a_sweep_does_not_load_the_fmi_stack():
+    """`rail-cosim sweep` is eigenvalue work: its interpreter must not pay for importing FMPy and
+    the master (bench/bench_stability.py: the command within 2 x the work + interpreter start)."""
+    import subprocess
+    import sys
+    code = ("import sys, io, contextlib; from cosim import cli\n"
+            "with contextlib.redirect_stdout(io.StringIO()):\n"
+            "    rc = cli.main(['sweep', '--vehicle', 'power-bogie', '--param', 'K_my', '--values', '1e5', '--json'])\n"
+            "print(rc, sorted(m for m in sys.modules if m.split('.')[0] in ('fmpy', 'dask', 'matplotlib') or m.startswith('cosim.master')))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0 and p.stdout.strip() == "0 []", (p.stdout, p.stderr)

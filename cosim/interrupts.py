@@ -1,0 +1,57 @@
+"""SIGINT/SIGTERM routed to a stop at the next step boundary of a running execution.
+
+Kept apart from :mod:`cosim.master` (which imports FMPy) so that the command line can install
+the handlers without importing the FMI stack: a `rail-cosim sweep` needs none of it. The
+execution (:mod:`cosim.master.execution`) raises the flag's run counter while it runs and checks
+the flag at every step boundary.
+"""
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+
+from cosim.errors import Interrupted
+
+
+class _StopFlag:
+    """Signal received while a run is going (checked at step boundaries)."""
+
+    signum: int | None = None
+    active: int = 0
+
+
+_STOP = _StopFlag()
+
+
+def _handler(signum, frame):
+    _STOP.signum = signum
+    if _STOP.active == 0:    # no run to stop at a step boundary: stop here
+        raise Interrupted(None, signal.Signals(signum).name)
+
+
+@contextlib.contextmanager
+def interruptible(signals=(signal.SIGINT, signal.SIGTERM)):
+    """Route ``signals`` to the step-boundary stop while the block runs (main thread only).
+
+    Outside a running :meth:`Execution.run` such a signal raises
+    :class:`~cosim.errors.Interrupted` at once. Nested use is harmless; the previous
+    handlers are restored at the end.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = {s: signal.getsignal(s) for s in signals}
+    mine = [s for s in signals if old[s] is not _handler]
+    for s in mine:
+        signal.signal(s, _handler)
+    try:
+        yield
+    finally:
+        for s in mine:
+            signal.signal(s, old[s])
+
+
+def stop_requested() -> str | None:
+    """Name of the signal that asked the running execution to stop, or None."""
+    return signal.Signals(_STOP.signum).name if _STOP.signum is not None else None
