@@ -82,6 +82,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
+    from cosim.cli import _one_blas_thread
+    _one_blas_thread()      # as `rail-cosim` does: serial and worker runs on one BLAS thread each
     rc = main()
     sys.stdout.flush()
     os._exit(rc)    # pythonfmu 0.7.0 FMUs ran in this interpreter: skip its teardown (see cosim.cli.entry)

@@ -108,6 +108,8 @@ def cli_sweep(repeat: int) -> None:
 
 
 if __name__ == "__main__":
+    from cosim.cli import _one_blas_thread
+    _one_blas_thread()      # as `rail-cosim` does: serial and worker runs on one BLAS thread each
     ap = argparse.ArgumentParser()
     ap.add_argument("--values", type=int, default=20, help="values per swept parameter")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved repetitions of the sweep timings")

@@ -775,6 +775,19 @@ def _add_check_contact(sub) -> None:
     p.set_defaults(func=cmd_check_contact)
 
 
+BLAS_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def _one_blas_thread() -> None:
+    """One BLAS thread unless the environment asks for more: our matrices are small (a few
+    hundred rows at most), where a second thread costs more in waiting than it computes
+    (`rail-cosim run` of the metro, 10 s: 5-10 % less CPU), and forked Dask workers inherit
+    the choice."""
+    if not any(os.environ.get(v) for v in BLAS_THREAD_VARIABLES):
+        from threadpoolctl import threadpool_limits
+        threadpool_limits(limits=1, user_api="blas")
+
+
 def entry() -> None:
     """Console entry point: run, flush, and leave without interpreter teardown.
 
@@ -784,6 +797,7 @@ def entry() -> None:
     """
     rc = EXIT["unexpected"]
     try:
+        _one_blas_thread()
         rc = main()
     except BaseException:  # noqa: BLE001 -- main() maps everything; this is the last guard
         pass

@@ -4,8 +4,8 @@ Every study is a list of independent cases and one top-level function ``fn(case)
 :func:`run_cases` sends them to
 
 * ``scheduler=None`` (the default): the cheaper of this process and a Dask ``LocalCluster``
-  (one single-threaded worker process per core, BLAS pinned to one thread by Dask's worker
-  environment), chosen from the batch by :func:`choose`: cases x cost per case in this
+  (one single-threaded worker process per core, BLAS pinned to one thread by our worker
+  plugin: a forked worker would keep the parent's thread pool), chosen from the batch by :func:`choose`: cases x cost per case in this
   process, against the cluster's start-up + cases / workers x cost + a scheduling cost per
   task. The cost per case is the case function's own estimate (``fn.cost_s(case)``, seconds
   on one core, see :func:`estimate`) or, for a function without one, the measured time of
@@ -227,8 +227,23 @@ def _exit_without_teardown() -> None:
     os._exit(0)
 
 
+def _single_thread_blas() -> None:
+    """One BLAS thread in this process, whatever it started with.
+
+    A forked worker inherits the parent's OpenBLAS thread pool as the parent initialised it
+    (one thread per core), however Dask sets ``OPENBLAS_NUM_THREADS`` for its workers: the
+    variable is read once, at numpy's import, which happened in the parent. Two such workers
+    on two cores then run four BLAS threads, which spin while waiting for each other on our
+    small matrix products (measured: the DOE's cases took 10-20 % more CPU in a worker than
+    in a serial run).
+    """
+    from threadpoolctl import threadpool_limits
+    threadpool_limits(limits=1, user_api="blas")
+
+
 def _no_teardown_plugin():
-    """Worker plugin: a worker process that ran pythonfmu 0.7.0 FMUs leaves with ``os._exit``.
+    """Worker plugin: one BLAS thread (:func:`_single_thread_blas`), and a worker process that
+    ran pythonfmu 0.7.0 FMUs leaves with ``os._exit``.
 
     The FMUs' Python objects can corrupt the heap during interpreter teardown (the same
     guard as the CLI's entry point); the worker has finished and reported by then. Built
@@ -241,6 +256,7 @@ def _no_teardown_plugin():
 
         def setup(self, worker):
             import atexit
+            _single_thread_blas()
             atexit.register(_exit_without_teardown)
 
     return _NoTeardown()

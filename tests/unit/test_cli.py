@@ -81,3 +81,21 @@ def test_a_sweep_does_not_load_the_fmi_stack():
             "print(rc, sorted(m for m in sys.modules if m.split('.')[0] in ('fmpy', 'dask', 'matplotlib') or m.startswith('cosim.master')))")
     p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert p.returncode == 0 and p.stdout.strip() == "0 []", (p.stdout, p.stderr)
+
+
+@pytest.mark.parametrize("env_threads, expected", [(None, 1), ("2", 2)])
+def test_the_command_line_runs_one_blas_thread_unless_asked(env_threads, expected):
+    """Small matrices: the entry point limits BLAS to one thread (forked Dask workers inherit
+    it; with two, the DOE's cases took 10-20 % more CPU in a worker), unless the environment
+    sets a thread count, which it leaves alone."""
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k not in cli.BLAS_THREAD_VARIABLES}
+    if env_threads:
+        env["OPENBLAS_NUM_THREADS"] = env_threads
+    code = ("import numpy, cosim.cli as c; c._one_blas_thread(); from threadpoolctl import threadpool_info; "
+            "print(max(d['num_threads'] for d in threadpool_info() if d['user_api'] == 'blas'))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert int(p.stdout.strip()) == min(expected, os.cpu_count() or 1)

@@ -199,3 +199,19 @@ def test_the_command_line_keeps_a_study_s_finished_cases(tmp_path, monkeypatch, 
     assert [c["label"] for c in kept["cases"]] == [c.label() for c in seen[:2]]
     assert [c["value"]["critical_speed_kmh"] for c in kept["cases"]] == \
         [real(c)["critical_speed_kmh"] for c in seen[:2]]
+
+
+def test_cluster_workers_run_one_blas_thread():
+    """Forked workers inherit the parent's BLAS pool (one thread per core here) whatever
+    Dask's environment variables say; the engine's worker plugin sets one thread."""
+    from threadpoolctl import threadpool_limits
+    with threadpool_limits(limits=2, user_api="blas"):      # the parent as a plain `python` starts
+        assert _blas_threads(None) == 2                        # (this machine has 2 cores or more)
+        with engine.session("local", 2):
+            counts = engine.run_cases(_blas_threads, [0, 1]).values
+    assert counts == [1, 1]
+
+
+def _blas_threads(_):
+    from threadpoolctl import threadpool_info
+    return max(d["num_threads"] for d in threadpool_info() if d["user_api"] == "blas")
