@@ -1,13 +1,14 @@
 """The saturated contact at 1 ms with its feed-through resolved at each communication point.
 
-A proposal for the master (docs/coupling.md, "Known limit"), measured on the FMUs: a Jacobi
-algorithm that, before the slaves step from ``t``, sets the inputs of every direct-feed-through
+The master's ``jacobi-feedthrough`` algorithm (docs/coupling.md, "The fix"), measured on the
+FMUs: Jacobi that, before the slaves step from ``t``, sets the inputs of every direct-feed-through
 slave (the contacts) from the outputs of ``t`` and reads its outputs, so that the bogie's step
 uses a contact linearised at the wheelset state it starts from (the car body and bogies still
 exchange as in Jacobi). With it the contact exports its true derivative
 (``SaturatedContact.coupling_jacobian = 0``). Prints, for the 12 mm / 15 km/h start
-(statistics over 0.1-0.4 s), the plain Jacobi master with the secant (the shipped scheme)
-and the proposal, against the proposal at 0.1 ms; then the linear (Kalker) metro against the
+(statistics over 0.1-0.4 s), the plain Jacobi master with the secant (``--algorithm jacobi``)
+and jacobi-feedthrough with the tangent (what ``--algorithm auto`` picks), against the latter at
+0.1 ms; then the linear (Kalker) metro against the
 monolithic model with both masters (the feed-through changes nothing for a linear law).
 
     OPENBLAS_NUM_THREADS=1 python bench/feedthrough_coupling.py [DIST]    # about 1 min
@@ -20,24 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from cosim.master import Execution, Observer
-from cosim.master.algorithms import Jacobi
+from cosim.master.algorithms import Jacobi, JacobiFeedthrough
 from cosim.runner import RunOptions, build_system, canonical_table
-
-
-class JacobiFeedthrough(Jacobi):
-    """Jacobi, with the direct feed-through (the contacts) refreshed from the outputs of ``t``."""
-
-    name = "jacobi-feedthrough"
-
-    def setup(self, system):
-        targets = {d for ds in system.feedthrough_graph().values() for d in ds}
-        self.fresh = [n for n in system.evaluation_order() if n in targets]
-
-    def step(self, system, t, h):
-        for inst in self.fresh:
-            system.write_inputs(inst)
-            system.read_outputs(inst)
-        return super().step(system, t, h)
 
 
 def simulate(dist, algo, h, coupling_jacobian=None, **options):
