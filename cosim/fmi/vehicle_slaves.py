@@ -218,6 +218,7 @@ class ContactSlave(VehicleSlave):
                                + ri["J"] + ri["lin"])
         self.law = None
         self.affine = None
+        self._memo = None      # (inputs, outputs) of the last general-path evaluation
 
     def setup(self):
         from cosim.physics.contact import make_law
@@ -233,6 +234,7 @@ class ContactSlave(VehicleSlave):
         # A linear law's outputs are an affine map of the inputs: taken once from the general
         # path (exact for an affine map), each refresh is then one mat-vec.
         self.affine = linear_jacobian(self.law_outputs, N_CONTACT_INPUTS) if self.law.linear else None
+        self._memo = None
         self.compute_outputs()
 
     def law_outputs(self, x: np.ndarray) -> np.ndarray:
@@ -255,7 +257,14 @@ class ContactSlave(VehicleSlave):
             return
         x = self.values[self.i_x]
         if self.affine is None:
+            # The same inputs give the same outputs (no state): under jacobi-feedthrough the
+            # master reads the contact at the communication point and again after its step,
+            # with the inputs unchanged; the nonlinear law is evaluated once, not twice.
+            memo = self._memo
+            if memo is not None and np.array_equal(x, memo[0]) and np.array_equal(self.values[self.i_out], memo[1]):
+                return
             self.values[self.i_out] = self.law_outputs(x)
+            self._memo = (x.copy(), self.values[self.i_out].copy())
         else:
             f0, M = self.affine
             self.values[self.i_out] = M @ x + f0

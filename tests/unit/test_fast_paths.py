@@ -166,6 +166,32 @@ def test_linear_contact_outputs_are_one_affine_map_of_the_general_path():
     _close(general[44:48], G[:, 8:] @ x[10:14], 1e-13)
 
 
+def test_a_nonlinear_contact_evaluates_its_law_once_per_set_of_inputs():
+    """jacobi-feedthrough reads a contact at the communication point, sets the same inputs
+    again and reads it after its (stateless) step: one law evaluation, the same outputs; new
+    inputs, or outputs overwritten behind its back (an FMU state restored), evaluate again."""
+    s = _contact_slave("saturated")
+    calls = []
+    general = s.law_outputs
+    s.law_outputs = lambda x: calls.append(1) or general(x)
+    vr_in = [s.ports.index(p) for p in s.ports if p.causality == "input"]
+    vr_out = [s.ports.index(p) for p in s.ports if p.causality == "output"]
+    x = np.random.default_rng(7).normal(size=N_CONTACT_INPUTS) * 1e-3
+    s.set_real(vr_in, x.tolist())
+    first = s.get_real(vr_out)
+    s.set_real(vr_in, x.tolist())
+    s.do_step(0.0, H)
+    assert s.get_real(vr_out) == first and len(calls) == 1
+    _close(first, general(x), 0.0)
+    s.set_real(vr_in, (x * 1.1).tolist())
+    s.get_real(vr_out)
+    assert len(calls) == 2
+    s.values[s.i_out] = 0.0
+    s._fmi_dirty = True
+    _close(s.get_real(vr_out), general(x * 1.1), 0.0)
+    assert len(calls) == 3
+
+
 @pytest.mark.parametrize("law", ["flange", "saturated"])
 def test_nonlinear_contacts_keep_the_general_path(law):
     s = _contact_slave(law)
