@@ -670,10 +670,7 @@ def _interrupted_line(exc: BaseException, args) -> str:
     sig = getattr(exc, "signal_name", "SIGINT")
     t = getattr(exc, "time", None)
     where = f"interrupted at t = {t:.6g} s ({sig})" if t is not None else f"interrupted ({sig})"
-    out = getattr(args, "out", None)
-    if out is not None and (Path(out) / "results_partial.csv").exists():
-        where += f"; partial results in {Path(out) / 'results_partial.csv'}"
-    return where
+    return where + _partial_note(args)
 
 
 def _quiet_stdout() -> None:
